@@ -1,0 +1,38 @@
+"""The source interface: every producer of blocks (synthetic, replay, hardware) follows it."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from types import TracebackType
+from typing import Protocol, runtime_checkable
+
+from acquisition.contracts import Block, RunMetadata, StreamDescription
+
+
+@runtime_checkable
+class Source(Protocol):
+    """A context manager that describes its stream and yields blocks in order.
+
+    ``stream`` and ``metadata`` are available before the first block. ``blocks()`` yields
+    :class:`Block` objects with consecutive ``first_sample`` and ``sequence`` numbers (a replay
+    of a damaged file may have gaps, which it reports). ``realtime=True`` paces delivery to the
+    wall clock; otherwise blocks come as fast as they can be made. Samples do not depend on
+    pacing or block size.
+    """
+
+    @property
+    def stream(self) -> StreamDescription: ...
+
+    @property
+    def metadata(self) -> RunMetadata: ...
+
+    def blocks(self) -> Iterator[Block]: ...
+
+    def __enter__(self) -> Source: ...
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None: ...

@@ -1,0 +1,112 @@
+"""The ``gearbench`` command: one parser, subcommands discovered from ``gearbench.cli.commands``.
+
+Each subcommand is a module in ``gearbench/cli/commands/`` defining
+
+- ``NAME`` (str), ``HELP`` (one line), ``ORDER`` (int, position in ``--help``),
+- ``add_arguments(parser)``: declare its options (import nothing heavy at module level),
+- ``run(args) -> int``: call the library, print a short summary (or JSON with ``--json``),
+  return the exit code.
+
+Errors a user can cause (bad values, missing or damaged files) end as one line on stderr and
+exit code 2; ``GEARBENCH_DEBUG=1`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import pkgutil
+import sys
+from collections.abc import Sequence
+from types import ModuleType
+from typing import NoReturn
+
+from acquisition.errors import AcquisitionError
+from gearbench import __version__
+from gearbench.errors import GearbenchError
+from models.errors import ModelError
+from processing.errors import ProcessingError
+
+USER_ERRORS: tuple[type[BaseException], ...] = (
+    GearbenchError,
+    ModelError,
+    AcquisitionError,
+    ProcessingError,
+    OSError,
+)
+
+EXIT_OK = 0
+EXIT_FAILED = 1  # the job ran and its result is a failure (e.g. validation verdict "fail")
+EXIT_USAGE = 2  # the user's input was wrong
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage dump) and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _command_modules() -> list[ModuleType]:
+    from gearbench.cli import commands
+
+    mods = [
+        importlib.import_module(f"{commands.__name__}.{info.name}")
+        for info in pkgutil.iter_modules(commands.__path__)
+        if not info.name.startswith("_")
+    ]
+    return sorted(mods, key=lambda m: (getattr(m, "ORDER", 100), m.NAME))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full ``gearbench`` parser with every discovered subcommand."""
+    parser = _Parser(
+        prog="gearbench",
+        description="Spur gear test-bench pipeline: record, replay, analyse, simulate, validate.",
+    )
+    parser.add_argument("--version", action="version", version=f"gearbench {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for mod in _command_modules():
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run, _name=mod.NAME)
+    return parser
+
+
+def one_line(exc: BaseException) -> str:
+    """A one-line message for a user-caused error."""
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        msg = f"{exc.strerror}: {exc.filename}"
+    else:
+        msg = str(exc) or type(exc).__name__
+    return " ".join(msg.split())
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help(sys.stderr)
+        return EXIT_USAGE
+    debug = os.environ.get("GEARBENCH_DEBUG", "") not in ("", "0")
+    try:
+        return int(args._run(args))
+    except USER_ERRORS as exc:
+        if debug:
+            raise
+        print(f"gearbench {args._name}: error: {one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"gearbench {args._name}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a bug: still one line, but say how to see more
+        if debug:
+            raise
+        print(
+            f"gearbench {args._name}: internal error: {type(exc).__name__}: {one_line(exc)} "
+            "(set GEARBENCH_DEBUG=1 for the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED

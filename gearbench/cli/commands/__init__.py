@@ -1,0 +1,1 @@
+"""Subcommand modules; see :mod:`gearbench.cli` for the protocol each follows."""

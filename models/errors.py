@@ -1,0 +1,15 @@
+"""Exceptions of the ``models`` package."""
+
+
+class ModelError(ValueError):
+    """Root of every error the models raise (a model error is a bad value of some kind)."""
+
+
+class ParameterError(ModelError):
+    """A model parameter is out of its allowed range; the message names it and its value."""
+
+
+def require(condition: bool, name: str, value: object, allowed: str) -> None:
+    """Raise :class:`ParameterError` naming ``name``, the ``allowed`` range and ``value``."""
+    if not condition:
+        raise ParameterError(f"{name} must be {allowed}, got {value!r}")

@@ -1,0 +1,9 @@
+"""Exceptions and warnings of the ``processing`` package."""
+
+
+class ProcessingError(ValueError):
+    """Root of every error processing raises: the input cannot give a trustworthy answer."""
+
+
+class SignalQualityWarning(UserWarning):
+    """Processing went on, but the result is flagged (clipping, dead channel, ...)."""

@@ -1,0 +1,94 @@
+"""The feature table: one row per (channel, feature), shared by measurements and models.
+
+Measured features (from a recording) and predicted features (from a model) use the same
+columns, so scoring is a join on ``(channel, feature)``. Every row says how it was computed
+(``method``, ``window``, ``averages``, band limits), like ObsPy's processing history.
+
+Columns
+-------
+channel : str      sensor channel (``pinion_x``) or ``"*"`` for run-level features
+feature : str      feature name (``mesh_frequency``, ``harmonic_1_amplitude``, ...)
+value : float      the value, in ``unit``
+unit : str         unit of ``value`` (SI unless the name says otherwise)
+method : str       how it was computed (``flattop amplitude spectrum``, ``lumped model``)
+window : str       window used, or ``""``
+averages : int     number of averaged segments/records (0 if not applicable)
+band_lo_hz : float lower band limit (NaN if none)
+band_hi_hz : float upper band limit (NaN if none)
+source : str       ``measured`` or the model name (``lumped``, ``contact``)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass
+
+import pandas as pd
+
+from processing.errors import ProcessingError
+
+FEATURE_COLUMNS: tuple[str, ...] = (
+    "channel",
+    "feature",
+    "value",
+    "unit",
+    "method",
+    "window",
+    "averages",
+    "band_lo_hz",
+    "band_hi_hz",
+    "source",
+)
+
+_DTYPES = {
+    "channel": "string",
+    "feature": "string",
+    "value": "float64",
+    "unit": "string",
+    "method": "string",
+    "window": "string",
+    "averages": "int64",
+    "band_lo_hz": "float64",
+    "band_hi_hz": "float64",
+    "source": "string",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Feature:
+    """One row of the feature table."""
+
+    channel: str
+    feature: str
+    value: float
+    unit: str
+    method: str = ""
+    window: str = ""
+    averages: int = 0
+    band_lo_hz: float = math.nan
+    band_hi_hz: float = math.nan
+    source: str = "measured"
+
+
+def feature_table(rows: Iterable[Feature]) -> pd.DataFrame:
+    """Build a feature table from rows, with the canonical columns and dtypes."""
+    records = [asdict(r) for r in rows]
+    df = pd.DataFrame.from_records(records, columns=list(FEATURE_COLUMNS))
+    return df.astype(_DTYPES)
+
+
+def validate_feature_table(df: pd.DataFrame) -> pd.DataFrame:
+    """Check ``df`` has the feature-table columns and unique (source, channel, feature) keys.
+
+    Returns the table with canonical column order and dtypes; raises ProcessingError otherwise.
+    """
+    missing = [c for c in FEATURE_COLUMNS if c not in df.columns]
+    if missing:
+        raise ProcessingError(f"feature table lacks column(s) {', '.join(missing)}")
+    out = df.loc[:, list(FEATURE_COLUMNS)].astype(_DTYPES)
+    dup = out.duplicated(subset=["source", "channel", "feature"], keep=False)
+    if dup.any():
+        first = out.loc[dup, ["source", "channel", "feature"]].iloc[0].tolist()
+        raise ProcessingError(f"feature table has duplicate key (source, channel, feature) {first}")
+    return out.reset_index(drop=True)

@@ -1,0 +1,73 @@
+"""The CLI's contract: subcommands listed, one-line errors with exit 2, --version."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from gearbench import __version__
+from gearbench.cli import build_parser, main
+
+
+def _run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "gearbench", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+def test_version_and_help_list_subcommands() -> None:
+    r = _run("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"gearbench {__version__}"
+    r = _run("--help")
+    assert r.returncode == 0
+    for name in build_parser()._subparsers._group_actions[0].choices:  # type: ignore[union-attr]
+        assert f"    {name}" in r.stdout
+
+
+def test_unknown_subcommand_is_one_line_exit_2() -> None:
+    r = _run("nosuch")
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "invalid choice: 'nosuch'" in lines[0]
+    assert "Traceback" not in r.stderr
+
+
+def test_bad_option_value_is_one_line_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--no-such-option"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unrecognized arguments" in err[0]
+
+
+def test_user_error_inside_a_command_is_one_line_exit_2(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Any command that raises a user error (here a missing file) gets the same treatment.
+    from gearbench.cli.commands import run as run_cmd
+
+    def boom(args: object) -> int:
+        open("/no/such/file.mcap", "rb")  # noqa: SIM115
+        return 0
+
+    monkeypatch.setattr(run_cmd, "run", boom)
+    assert main(["run"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["gearbench run: error: No such file or directory: /no/such/file.mcap"]
+
+
+def test_internal_error_is_one_line_exit_1(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from gearbench.cli.commands import run as run_cmd
+
+    def bug(args: object) -> int:
+        raise ZeroDivisionError("oops")
+
+    monkeypatch.setattr(run_cmd, "run", bug)
+    monkeypatch.delenv("GEARBENCH_DEBUG", raising=False)
+    assert main(["run"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "internal error: ZeroDivisionError: oops" in err[0]

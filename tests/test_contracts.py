@@ -1,0 +1,73 @@
+"""Data contracts: exact integer-ns times, validation, immutability."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from acquisition import Block, ChannelInfo, ConfigurationError, StreamDescription, make_block
+
+CH4 = tuple(ChannelInfo(n) for n in ("pinion_x", "pinion_y", "gear_x", "gear_y"))
+
+
+def test_sample_times_are_exact_integers() -> None:
+    s = StreamDescription(fs_hz=8192.0, channels=CH4, start_time_ns=1_700_000_000_000_000_000)
+    # 1e9 / 8192 = 122070.3125 ns: after 8192 samples exactly one second has passed.
+    assert s.sample_time_ns(8192) - s.start_time_ns == 1_000_000_000
+    assert s.sample_time_ns(1) - s.start_time_ns == 122070  # round(122070.3125)
+    assert s.sample_time_ns(2) - s.start_time_ns == 244141  # round(244140.625)
+    # No accumulated float error after an hour:
+    assert s.sample_time_ns(8192 * 3600) - s.start_time_ns == 3600 * 10**9
+
+
+@given(
+    st.integers(min_value=0, max_value=10**10),
+    st.sampled_from([8192.0, 8533.333333333334, 51200.0, 1000.0]),
+)
+def test_sample_index_inverts_sample_time(index: int, fs: float) -> None:
+    s = StreamDescription(fs_hz=fs, channels=CH4[:1], start_time_ns=5)
+    assert s.sample_index_at(s.sample_time_ns(index)) == index
+
+
+def test_block_validation_and_read_only() -> None:
+    s = StreamDescription(fs_hz=8192.0, channels=CH4)
+    b = make_block(s, np.zeros((4, 16)), first_sample=8192, sequence=1)
+    assert b.start_time_ns == 10**9 and b.n_samples == 16 and b.end_sample == 8208
+    assert b.data.dtype == np.float32
+    with pytest.raises(ValueError, match="read-only"):
+        b.data[0, 0] = 1.0
+    with pytest.raises(ConfigurationError, match=r"2D array .* got shape \(3,\)"):
+        Block(np.zeros(3, np.float32), 0, 0, 0)
+    with pytest.raises(ConfigurationError, match="2 channels, the stream describes 4"):
+        make_block(s, np.zeros((2, 16)), 0, 0)
+    assert b == make_block(s, np.zeros((4, 16)), 8192, 1)
+    assert b != make_block(s, np.ones((4, 16)), 8192, 1)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"fs_hz": 0.0}, "fs_hz"),
+        ({"fs_hz": -8192.0}, "fs_hz"),
+        ({"channels": ()}, "number of channels"),
+        ({"channels": (*CH4, ChannelInfo("aux"))}, "number of channels"),
+        ({"channels": (ChannelInfo("a"), ChannelInfo("a"))}, "unique"),
+    ],
+)
+def test_stream_validation(kwargs: dict, needle: str) -> None:
+    base = {"fs_hz": 8192.0, "channels": CH4}
+    base.update(kwargs)
+    with pytest.raises(ConfigurationError, match=needle):
+        StreamDescription(**base)
+
+
+def test_channel_validation_and_sensitivity() -> None:
+    with pytest.raises(ConfigurationError, match="sensitivity_mv_per_g of channel a must be > 0"):
+        ChannelInfo("a", sensitivity_mv_per_g=0.0)
+    with pytest.raises(ConfigurationError, match="direction"):
+        ChannelInfo("a", direction="w")  # type: ignore[arg-type]
+    c = ChannelInfo("a", sensitivity_mv_per_g=100.0, range_v=5.0)
+    # 100 mV/g at +-5 V clips at 50 g.
+    assert abs(c.full_scale_m_s2 - 50 * 9.80665) < 1e-9
