@@ -34,8 +34,10 @@ def main() -> int:
         print(f"--- {script.stem}: exit {rc} in {time.perf_counter() - t0:.1f} s", flush=True)
         if rc != 0:
             failed.append(script.stem)
-    print(f"\n{len(scripts) - len(failed)} of {len(scripts)} benchmarks met their targets"
-          + (f"; missed: {', '.join(failed)}" if failed else ""))
+    print(
+        f"\n{len(scripts) - len(failed)} of {len(scripts)} benchmarks met their targets"
+        + (f"; missed: {', '.join(failed)}" if failed else "")
+    )
     return 1 if failed else 0
 
 
