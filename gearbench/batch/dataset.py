@@ -1,0 +1,214 @@
+"""The batch dataset: one hive-partitioned Parquet dataset of feature rows from many runs.
+
+Layout (``docs/batch.md``)::
+
+    DATASET/
+      _batch.json                                   what made it (kind, options, extra columns)
+      source=measured/fault=healthy/part-<key>.parquet   one file per run
+      source=lumped/fault=healthy/part-<key>.parquet     (sweeps: one file per grid point)
+
+A row is one (run, channel, feature): the feature-table columns of
+:mod:`processing.features` plus run metadata columns (:data:`RUN_FIELDS`). ``source`` and
+``fault`` are hive partition keys: they live in the directory names, not in the files, so
+``pyarrow.dataset.dataset(DATASET, partitioning="hive")``, ``pandas.read_parquet(DATASET)``
+and DuckDB's ``read_parquet('DATASET/**/*.parquet', hive_partitioning = true)`` all see them as
+columns. ``<key>`` is the run's content key (:mod:`gearbench.batch.hashing`); the set of keys
+present is what a re-run skips. Files are written to a dot-named temporary and renamed, so a
+batch killed mid-write never leaves a half file that counts as done.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.dataset as pads
+import pyarrow.parquet as pq
+
+from gearbench.errors import UsageError
+
+FORMAT_NAME = "gearbench-batch"
+FORMAT_VERSION = 1
+MANIFEST_NAME = "_batch.json"
+PARTITION_KEYS: tuple[str, ...] = ("source", "fault")
+
+RUN_FIELDS: tuple[pa.Field, ...] = (
+    pa.field("run_id", pa.string()),  # recording's run id (file stem if unset) or sweep/point
+    pa.field("content_hash", pa.string()),  # the key: BLAKE2b-128 of file bytes or parameters
+    pa.field("source_path", pa.string()),  # absolute path of the recording or the grid file
+    pa.field("start_time", pa.timestamp("ns", tz="UTC")),  # stream start; null for sweeps
+    pa.field("speed_rpm", pa.float64()),  # nominal pinion speed (metadata or grid point)
+    pa.field("load_torque_nm", pa.float64()),  # nominal load torque on the gear
+    pa.field("measured_speed_rpm", pa.float64()),  # speed found by the analysis; null for sweeps
+    pa.field("teeth_pinion", pa.int32()),
+    pa.field("teeth_gear", pa.int32()),
+    pa.field("seed", pa.int64()),  # generator seed of a synthetic recording, else null
+    pa.field("duration_s", pa.float64()),  # analysed signal length; null for sweeps
+    pa.field("fs_hz", pa.float64()),  # sample rate; null for sweeps
+    pa.field("recorded_with", pa.string()),  # software version in the recording's metadata
+    pa.field("analysed_with", pa.string()),  # gearbench version that made this row
+)
+FEATURE_FIELDS: tuple[pa.Field, ...] = (
+    pa.field("channel", pa.string()),
+    pa.field("feature", pa.string()),
+    pa.field("value", pa.float64()),
+    pa.field("unit", pa.string()),
+    pa.field("method", pa.string()),
+    pa.field("window", pa.string()),
+    pa.field("averages", pa.int64()),
+    pa.field("band_lo_hz", pa.float64()),
+    pa.field("band_hi_hz", pa.float64()),
+)
+PARTITION_SCHEMA = pa.schema([pa.field(k, pa.string()) for k in PARTITION_KEYS])
+
+_PART_RE = re.compile(r"^part-([0-9a-f]{8,64})\.parquet$")
+_VALUE_RE = re.compile(r"^[A-Za-z0-9_.+-]+$")
+
+
+def file_schema(extra: pa.Schema | None = None) -> pa.Schema:
+    """Schema of one run file: run fields, feature fields, then ``extra`` (no partition keys)."""
+    fields = [*RUN_FIELDS, *FEATURE_FIELDS, *(extra or pa.schema([]))]
+    names = [f.name for f in fields]
+    clash = sorted({n for n in names if names.count(n) > 1} | (set(names) & set(PARTITION_KEYS)))
+    if clash:
+        raise UsageError(f"extra dataset columns clash with fixed ones: {', '.join(clash)}")
+    return pa.schema(fields)
+
+
+def partition_dir(root: Path, source: str, fault: str) -> Path:
+    """``root/source=<source>/fault=<fault>``; values must be plain identifiers."""
+    for name, value in (("source", source), ("fault", fault)):
+        if not _VALUE_RE.match(value):
+            raise UsageError(
+                f"{name} {value!r} cannot be a partition value: use letters, digits and _.+-"
+            )
+    return root / f"source={source}" / f"fault={fault}"
+
+
+def write_run(
+    root: str | Path,
+    rows: pd.DataFrame,
+    *,
+    key: str,
+    source: str,
+    fault: str,
+    extra: pa.Schema | None = None,
+) -> Path:
+    """Write one run's rows as ``part-<key>.parquet`` in its partition; return the path.
+
+    ``rows`` has the columns of :func:`file_schema` (``extra`` included); values are cast to
+    that schema, so every file of a dataset has the same types. The write is atomic (a
+    temporary file renamed into place).
+    """
+    if not _PART_RE.match(f"part-{key}.parquet"):
+        raise UsageError(f"run key must be 8..64 lowercase hex characters, got {key!r}")
+    schema = file_schema(extra)
+    missing = [n for n in schema.names if n not in rows.columns]
+    if missing:
+        raise UsageError(f"run rows lack column(s) {', '.join(missing)}")
+    table = pa.Table.from_pandas(rows.loc[:, schema.names], schema=schema, preserve_index=False)
+    table = table.replace_schema_metadata(None)  # no pandas metadata: files byte-reproducible
+    part = partition_dir(Path(root), source, fault)
+    part.mkdir(parents=True, exist_ok=True)
+    final = part / f"part-{key}.parquet"
+    tmp = part / f".part-{key}.parquet.tmp"
+    pq.write_table(table, tmp, compression="zstd")
+    os.replace(tmp, final)
+    return final
+
+
+def done_keys(root: str | Path) -> set[str]:
+    """Keys of the runs already in the dataset at ``root`` (empty if it does not exist)."""
+    base = Path(root)
+    if not base.is_dir():
+        return set()
+    pattern = "/".join(f"{k}=*" for k in PARTITION_KEYS) + "/part-*.parquet"
+    keys = set()
+    for p in base.glob(pattern):
+        m = _PART_RE.match(p.name)
+        if m:
+            keys.add(m.group(1))
+    return keys
+
+
+def open_dataset(root: str | Path) -> pads.Dataset:
+    """The dataset at ``root`` as a ``pyarrow.dataset.Dataset`` with its partition columns."""
+    base = Path(root)
+    if not base.is_dir():
+        raise FileNotFoundError(2, "No such dataset directory", str(base))
+    return pads.dataset(
+        base,
+        format="parquet",
+        partitioning=pads.partitioning(PARTITION_SCHEMA, flavor="hive"),
+    )
+
+
+def read_dataset(
+    root: str | Path, *, columns: list[str] | None = None, where: Any = None
+) -> pd.DataFrame:
+    """Read the dataset (or ``columns`` of the rows matching the pyarrow expression ``where``).
+
+    Rows come sorted by (``source``, ``start_time``, ``run_id``, ``channel``, ``feature``), so two
+    datasets with the same content read back equal whatever order their runs finished in.
+    """
+    table = open_dataset(root).to_table(columns=columns, filter=where)
+    df = table.to_pandas()
+    order = [c for c in ("source", "start_time", "run_id", "channel", "feature") if c in df.columns]
+    if order:
+        df = df.sort_values(order, kind="stable", na_position="first")
+    return df.reset_index(drop=True)
+
+
+def manifest_path(root: str | Path) -> Path:
+    return Path(root) / MANIFEST_NAME
+
+
+def check_manifest(root: str | Path, kind: str, options: Mapping[str, Any]) -> None:
+    """Create ``_batch.json`` or check that the dataset was made by the same kind and options.
+
+    Mixing runs analysed with different options (or sweeps with recordings) in one dataset
+    would make the skip-by-key wrong, so a mismatch is a :class:`UsageError`.
+    """
+    path = manifest_path(root)
+    want = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "kind": kind, "options": options}
+    want = json.loads(json.dumps(want, sort_keys=True))  # normalise tuples etc.
+    if path.exists():
+        try:
+            have = json.loads(path.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise UsageError(f"{path} is not a gearbench batch manifest ({exc})") from None
+        if have != want:
+            diff = _describe_diff(have, want)
+            raise UsageError(
+                f"dataset {Path(root)} was made with different settings ({diff}); "
+                "use another output directory or the same options"
+            )
+        return
+    if Path(root).is_dir() and any(Path(root).iterdir()):
+        raise UsageError(
+            f"output directory {Path(root)} is not empty and has no {MANIFEST_NAME}: "
+            "refusing to write a batch dataset into it"
+        )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{MANIFEST_NAME}.tmp")
+    tmp.write_text(json.dumps(want, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _describe_diff(have: Mapping[str, Any], want: Mapping[str, Any], prefix: str = "") -> str:
+    parts = []
+    for k in sorted(set(have) | set(want)):
+        a, b = have.get(k), want.get(k)
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            sub = _describe_diff(a, b, f"{prefix}{k}.")
+            if sub:
+                parts.append(sub)
+        elif a != b:
+            parts.append(f"{prefix}{k}: dataset has {a!r}, now {b!r}")
+    return "; ".join(parts)

@@ -1,0 +1,205 @@
+"""Where batch tasks run: in this process, on a local Dask cluster, or on a Dask scheduler.
+
+All three are driven through the same ``concurrent.futures`` interface: :func:`open_pool`
+yields a :class:`Pool` whose ``executor`` is a :class:`concurrent.futures.Executor`
+(an in-process one, or the ``ClientExecutor`` of a ``distributed.Client``), and
+:func:`run_unordered` submits tasks through it with a bounded number in flight and yields them
+as they complete. Tasks are module-level functions of small, picklable arguments (file paths,
+parameter dicts), never sample arrays: a Dask worker opens the recording itself.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import logging
+import os
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any, Literal, TypeVar
+
+from gearbench.errors import UsageError
+
+ExecutorKind = Literal["local", "dask"]
+EXECUTORS: tuple[str, ...] = ("local", "dask")
+CONNECT_TIMEOUT_S = 10.0  # to reach an existing scheduler
+WORKER_WAIT_S = 30.0  # for an existing scheduler to have at least one worker
+
+J = TypeVar("J")
+
+
+class InProcessExecutor(cf.Executor):
+    """A ``concurrent.futures`` executor that runs each task in the caller, at submit time.
+
+    The returned future is already done; a task's exception is stored in it (as a pool would)
+    and re-raised by ``result()``. ``KeyboardInterrupt`` is not caught.
+    """
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> cf.Future[Any]:
+        fut: cf.Future[Any] = cf.Future()
+        fut.set_running_or_notify_cancel()
+        try:
+            fut.set_result(fn(*args, **kwargs))
+        except Exception as exc:
+            fut.set_exception(exc)
+        return fut
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutorSpec:
+    """Which executor to open.
+
+    Parameters
+    ----------
+    kind : {"local", "dask"}
+        ``local``: in this process, one task at a time. ``dask``: a ``distributed`` cluster,
+        either a ``LocalCluster`` started here or the scheduler at ``scheduler``.
+    workers : int or None
+        Worker processes of the ``LocalCluster`` (default: the machine's cores). Only with
+        ``kind="dask"`` and no ``scheduler``.
+    scheduler : str or None
+        Address of a running Dask scheduler (``tcp://host:8786``). Only with ``kind="dask"``.
+    threads_per_worker : int
+        Threads per ``LocalCluster`` worker (1: the analysis is numpy-bound and not
+        thread-parallel, processes scale better).
+    """
+
+    kind: ExecutorKind = "local"
+    workers: int | None = None
+    scheduler: str | None = None
+    threads_per_worker: int = 1
+
+    def __post_init__(self) -> None:
+        if self.kind not in EXECUTORS:
+            raise UsageError(f"executor must be one of {', '.join(EXECUTORS)}, got {self.kind!r}")
+        if self.workers is not None and (
+            isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1
+        ):
+            raise UsageError(f"workers must be a positive integer, got {self.workers!r}")
+        if self.threads_per_worker < 1:
+            raise UsageError(f"threads_per_worker must be >= 1, got {self.threads_per_worker!r}")
+        if self.kind == "local" and (self.workers is not None or self.scheduler is not None):
+            raise UsageError(
+                "workers and scheduler need executor 'dask' (the local executor runs in this "
+                f"process), got workers={self.workers!r}, scheduler={self.scheduler!r}"
+            )
+        if self.scheduler is not None:
+            if not self.scheduler or "://" not in self.scheduler:
+                raise UsageError(
+                    f"scheduler must be an address like tcp://host:8786, got {self.scheduler!r}"
+                )
+            if self.workers is not None:
+                raise UsageError(
+                    "workers cannot be set for an existing scheduler (its workers are started "
+                    f"there), got workers={self.workers!r} with scheduler {self.scheduler!r}"
+                )
+
+
+@dataclass(frozen=True, slots=True)
+class Pool:
+    """An open executor.
+
+    Attributes
+    ----------
+    executor : concurrent.futures.Executor
+        Submit tasks here.
+    description : str
+        ``local``, ``dask LocalCluster (2 workers)`` or ``dask tcp://host:8786 (n workers)``.
+    n_workers : int
+        Worker processes (1 for local).
+    window : int
+        How many tasks :func:`run_unordered` keeps in flight.
+    """
+
+    executor: cf.Executor
+    description: str
+    n_workers: int
+    window: int
+
+
+@contextmanager
+def open_pool(spec: ExecutorSpec | None = None) -> Iterator[Pool]:
+    """Open the executor ``spec`` describes; closes the cluster or connection on exit."""
+    spec = spec or ExecutorSpec()
+    if spec.kind == "local":
+        with InProcessExecutor() as ex:
+            yield Pool(ex, "local", 1, 1)
+        return
+
+    from distributed import Client, LocalCluster
+
+    if spec.scheduler is None:
+        n = spec.workers or os.cpu_count() or 1
+        with (
+            LocalCluster(
+                n_workers=n,
+                threads_per_worker=spec.threads_per_worker,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            ) as cluster,
+            Client(cluster) as client,
+        ):
+            yield _pool(client, f"dask LocalCluster ({n} workers)")
+        return
+
+    try:
+        client = Client(spec.scheduler, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError) as exc:
+        raise UsageError(
+            f"cannot reach the Dask scheduler at {spec.scheduler} within {CONNECT_TIMEOUT_S:g} s "
+            f"({type(exc).__name__}: {exc})"
+        ) from None
+    with client:
+        try:
+            client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+        except (OSError, TimeoutError):
+            raise UsageError(
+                f"the Dask scheduler at {spec.scheduler} has no workers "
+                f"(waited {WORKER_WAIT_S:g} s); start some with 'dask worker {spec.scheduler}'"
+            ) from None
+        n = len(client.scheduler_info()["workers"])
+        yield _pool(client, f"dask {spec.scheduler} ({n} workers)")
+
+
+def _pool(client: Any, description: str) -> Pool:
+    workers = client.scheduler_info()["workers"]
+    threads = sum(int(w.get("nthreads", 1)) for w in workers.values())
+    # Keep every worker thread busy with one queued task behind it; bounded so results stream
+    # back (and get written) while the batch runs instead of piling up on the workers.
+    window = max(2, 2 * threads)
+    return Pool(client.get_executor(pure=False), description, len(workers), window)
+
+
+def run_unordered(
+    pool: Pool, fn: Callable[..., Any], jobs: Iterable[J], args: Callable[[J], tuple[Any, ...]]
+) -> Iterator[tuple[J, cf.Future[Any]]]:
+    """Run ``fn(*args(job))`` for every job through ``pool``; yield ``(job, future)`` when done.
+
+    At most ``pool.window`` tasks are in flight. The yielded future is finished: call
+    ``result()`` to get the value or the task's exception. Completion order is arbitrary;
+    jobs that finish together are yielded in submission order.
+    """
+    it = iter(jobs)
+    pending: dict[cf.Future[Any], tuple[int, J]] = {}
+    counter = 0
+
+    def fill() -> None:
+        nonlocal counter
+        while len(pending) < pool.window:
+            job = next(it, _END)
+            if job is _END:
+                return
+            pending[pool.executor.submit(fn, *args(job))] = (counter, job)
+            counter += 1
+
+    fill()
+    while pending:
+        done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
+        for fut in sorted(done, key=lambda f: pending[f][0]):
+            _, job = pending.pop(fut)
+            yield job, fut
+        fill()
+
+
+_END: Any = object()
