@@ -179,6 +179,13 @@ def test_dataset_round_trip_through_pyarrow_and_pandas(tmp_path: Path) -> None:
         filter=pads.field("fault") == "tooth_crack"
     )
     assert crack.column("value").to_pylist() == [3.25]
+    import duckdb
+
+    got = duckdb.sql(
+        f"SELECT fault, count(*) AS n, sum(value) AS s FROM read_parquet('{root}/**/*.parquet', "
+        "hive_partitioning = true) GROUP BY fault ORDER BY fault"
+    ).fetchall()
+    assert got == [("healthy", 2, -0.5), ("tooth_crack", 1, 3.25)]  # exact binary fractions
     expected = [f.name for f in RUN_FIELDS + FEATURE_FIELDS]
     assert file_schema().names == expected
 
