@@ -1,0 +1,254 @@
+"""Tooth-mesh kernel of the lumped model: stiffness models, pair geometry, friction.
+
+One compiled function, :func:`mesh_coefficients`, answers "what does the mesh look like at mesh
+phase phi" for every consumer (time integration, harmonic balance, Floquet, tests), so the
+steady state and the time response see exactly the same mesh.
+
+Mesh phase and pair positions
+-----------------------------
+phi = frac(f_m t) is the mesh phase. Tooth pair j sits at
+
+    s_j(phi) = s_c + (phi - 1/2 + j) p_b        (m from T1 along the line of action)
+
+where s_c = (s_A + s_E) / 2 is the middle of the active path AE and p_b the base pitch. Pair j
+carries load while s_A <= s_j < s_E. With this origin the double-pair zone is centred on
+phi = 0 (the stiffness maximum of the harmonic model) and the single-pair zone on phi = 1/2;
+for the seed pair (contact ratio 1.794) that zone, 18.13..19.35 mm from T1, contains the pitch
+point (18.81 mm).
+
+Friction
+--------
+Pair j has its own direction lambda_j = sgn(s_P - s_j) (+1 in approach, -1 in recess) and its
+own arms X_pj = s_j, X_gj = T1T2 - s_j (He, Gunda & Singh 2007). Its force along the line of
+action is F_j = k_j delta + c_j delta_dot; the load is shared equally between the pairs in
+contact (rigid teeth, equal pair stiffness). In the "single" friction mode one contact point
+(pair 0, spanning the whole mesh period) carries the whole mesh force, as in the seed study.
+
+The kernel returns the 6-vectors kw = sum_j k_j w_j and cw = sum_j c_j w_j with
+w_j = [lambda_j f, 1, a_pj, -lambda_j f, -1, -a_gj], a_pj = 1 - lambda_j f X_pj / r_bp,
+a_gj = 1 - lambda_j f X_gj / r_bg, so that the generalised mesh force on
+q = (x_p, y_p, u_p, x_g, y_g, u_g) is kw delta + cw delta_dot (``docs/model.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from models.geometry import GearPair
+
+STIFFNESS_MODELS: tuple[str, ...] = ("harmonic", "rectangular", "rectangular_fourier", "iso6336")
+FRICTION_MODES: tuple[str, ...] = ("pairs", "single")
+
+# Layout of the packed kernel parameter vector.
+P_MODEL = 0  # 0 harmonic, 1 rectangular (also iso6336), 2 rectangular Fourier
+P_KMEAN = 1
+P_KAMP = 2
+P_NHARM = 3
+P_EPS = 4
+P_CM = 5
+P_F = 6
+P_SINGLE = 7
+P_SA = 8
+P_SE = 9
+P_SC = 10
+P_PB = 11
+P_SP = 12
+P_RBP = 13
+P_RBG = 14
+P_LOA = 15
+N_PAR = 16
+
+_MODEL_CODE = {"harmonic": 0, "rectangular": 1, "rectangular_fourier": 2, "iso6336": 1}
+
+
+@dataclass(frozen=True, slots=True)
+class Iso6336Stiffness:
+    """Mesh stiffness of a spur pair after ISO 6336-1:2019 method B (clause 9).
+
+    Attributes
+    ----------
+    q_prime_mm_um_per_n : float
+        Minimum flexibility of a tooth pair q' (mm um / N).
+    single_pair_n_per_mm_um : float
+        c' = C_M C_R C_B / q' (N / (mm um)), the maximum single-pair stiffness per face width.
+    mesh_n_per_mm_um : float
+        c_gamma_alpha = c' (0.75 eps_alpha + 0.25) (N / (mm um)), the mean mesh stiffness.
+    single_pair_n_per_m, mean_n_per_m : float
+        The same times the face width, in N/m.
+    """
+
+    q_prime_mm_um_per_n: float
+    single_pair_n_per_mm_um: float
+    mesh_n_per_mm_um: float
+    single_pair_n_per_m: float
+    mean_n_per_m: float
+
+
+def iso6336_stiffness(pair: GearPair) -> Iso6336Stiffness:
+    """ISO 6336-1 method B mesh stiffness of ``pair`` (solid gear bodies, spur, steel).
+
+    q' = C1 + C2/z1 + C3/z2 + C4 x1 + C5 x1/z1 + C6 x2 + C7 x2/z2 + C8 x1^2 + C9 x2^2 with
+    C1..C9 = 0.04723, 0.15551, 0.25791, -0.00635, -0.11654, -0.00193, -0.24188, 0.00529, 0.00182;
+    c' = 0.8 C_R C_B / q' with C_R = 1 (solid disk) and
+    C_B = [1 + 0.5 (1.2 - h_fP/m)] [1 - 0.02 (20 deg - alpha)]; c_gamma_alpha = c'(0.75 eps + 0.25).
+    The load correction (F_t/b < 100 N/mm) is not applied: the seed pair at 165 N m has 110 N/mm.
+    """
+    z1, z2 = pair.teeth_pinion, pair.teeth_gear
+    x1, x2 = pair.profile_shift_pinion, pair.profile_shift_gear
+    q = (
+        0.04723
+        + 0.15551 / z1
+        + 0.25791 / z2
+        - 0.00635 * x1
+        - 0.11654 * x1 / z1
+        - 0.00193 * x2
+        - 0.24188 * x2 / z2
+        + 0.00529 * x1**2
+        + 0.00182 * x2**2
+    )
+    c_m_corr, c_r = 0.8, 1.0
+    c_b = (1.0 + 0.5 * (1.2 - pair.dedendum_coeff)) * (
+        1.0 - 0.02 * (20.0 - math.degrees(pair.pressure_angle_rad))
+    )
+    c_single = c_m_corr * c_r * c_b / q
+    c_mesh = c_single * (0.75 * pair.contact_ratio + 0.25)
+    b_mm = pair.face_width_m * 1e3
+    # N/(mm um) * mm = N/um = 1e6 N/m
+    return Iso6336Stiffness(
+        q_prime_mm_um_per_n=q,
+        single_pair_n_per_mm_um=c_single,
+        mesh_n_per_mm_um=c_mesh,
+        single_pair_n_per_m=c_single * b_mm * 1e6,
+        mean_n_per_m=c_mesh * b_mm * 1e6,
+    )
+
+
+def pack_kernel(
+    pair: GearPair,
+    *,
+    stiffness_model: str,
+    mean_n_per_m: float,
+    amplitude_n_per_m: float,
+    n_fourier: int,
+    mesh_damping_n_s_per_m: float,
+    friction_coefficient: float,
+    friction_mode: str,
+) -> NDArray[np.float64]:
+    """The packed parameter vector of :func:`mesh_coefficients` (SI)."""
+    par = np.zeros(N_PAR)
+    par[P_MODEL] = _MODEL_CODE[stiffness_model]
+    par[P_KMEAN] = mean_n_per_m
+    par[P_KAMP] = amplitude_n_per_m
+    par[P_NHARM] = n_fourier
+    par[P_EPS] = pair.contact_ratio
+    par[P_CM] = mesh_damping_n_s_per_m
+    par[P_F] = friction_coefficient
+    par[P_SINGLE] = 1.0 if friction_mode == "single" else 0.0
+    par[P_SA] = pair.path_start_m
+    par[P_SE] = pair.path_end_m
+    par[P_SC] = 0.5 * (pair.path_start_m + pair.path_end_m)
+    par[P_PB] = pair.base_pitch_m
+    par[P_SP] = pair.pitch_point_m
+    par[P_RBP] = pair.base_radius_pinion_m
+    par[P_RBG] = pair.base_radius_gear_m
+    par[P_LOA] = pair.line_of_action_length_m
+    return par
+
+
+@njit(cache=True)
+def _add_pair(
+    s: float,
+    kj: float,
+    cj: float,
+    par: NDArray[np.float64],
+    kw: NDArray[np.float64],
+    cw: NDArray[np.float64],
+) -> None:
+    sp = par[P_SP]
+    lam = 1.0 if s < sp else (-1.0 if s > sp else 0.0)
+    lf = lam * par[P_F]
+    ap = 1.0 - lf * s / par[P_RBP]
+    ag = 1.0 - lf * (par[P_LOA] - s) / par[P_RBG]
+    kw[0] += lf * kj
+    kw[1] += kj
+    kw[2] += ap * kj
+    kw[3] -= lf * kj
+    kw[4] -= kj
+    kw[5] -= ag * kj
+    cw[0] += lf * cj
+    cw[1] += cj
+    cw[2] += ap * cj
+    cw[3] -= lf * cj
+    cw[4] -= cj
+    cw[5] -= ag * cj
+
+
+@njit(cache=True)
+def mesh_coefficients(
+    phase: float, par: NDArray[np.float64], kw: NDArray[np.float64], cw: NDArray[np.float64]
+) -> int:
+    """Fill ``kw``/``cw`` (6,) for mesh phase ``phase`` (cycles); return the pairs in contact.
+
+    ``kw[1]`` is the total mesh stiffness k_m (N/m), ``cw[1]`` the mesh damping (N s/m),
+    ``kw[0] delta + cw[0] delta_dot`` the net friction force sum_j lambda_j f F_j (N).
+    """
+    phi = phase - math.floor(phase)
+    sa = par[P_SA]
+    se = par[P_SE]
+    sc = par[P_SC]
+    pb = par[P_PB]
+    n_act = 0
+    for j in range(-3, 4):
+        s = sc + (phi - 0.5 + j) * pb
+        if sa <= s < se:
+            n_act += 1
+    code = int(par[P_MODEL])
+    kbar = par[P_KMEAN]
+    eps = par[P_EPS]
+    if code == 0:
+        k = kbar + par[P_KAMP] * math.cos(2.0 * math.pi * phi)
+    elif code == 1:
+        k = kbar / eps * n_act
+    else:
+        kp = kbar / eps
+        duty = eps - math.floor(eps)
+        k = kbar
+        for h in range(1, int(par[P_NHARM]) + 1):
+            k += (
+                2.0
+                * kp
+                * math.sin(math.pi * h * duty)
+                / (math.pi * h)
+                * math.cos(2.0 * math.pi * h * phi)
+            )
+    cm = par[P_CM]
+    for i in range(6):
+        kw[i] = 0.0
+        cw[i] = 0.0
+    if par[P_SINGLE] > 0.5 or n_act == 0:
+        _add_pair(sc + (phi - 0.5) * pb, k, cm, par, kw, cw)
+    else:
+        for j in range(-3, 4):
+            s = sc + (phi - 0.5 + j) * pb
+            if sa <= s < se:
+                _add_pair(s, k / n_act, cm / n_act, par, kw, cw)
+    return n_act
+
+
+@njit(cache=True)
+def sample_mesh(
+    phases: NDArray[np.float64], par: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """:func:`mesh_coefficients` at many phases: kw (n, 6), cw (n, 6), pairs (n,)."""
+    n = phases.shape[0]
+    kw = np.zeros((n, 6))
+    cw = np.zeros((n, 6))
+    pairs = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        pairs[i] = mesh_coefficients(phases[i], par, kw[i], cw[i])
+    return kw, cw, pairs
