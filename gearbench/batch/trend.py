@@ -88,16 +88,17 @@ def trend_table(
                 f"{', '.join(sorted(str(c) for c in have))}"
             )
         where = where & pc.field("channel").isin(list(channels))
-    cols = [c for c in TREND_COLUMNS if c != "run_number"]
+    cols = ["content_hash", *(c for c in TREND_COLUMNS if c != "run_number")]
     df = dataset.to_table(columns=cols, filter=where).to_pandas()
     runs = (
-        df.loc[:, ["run_id", "start_time"]]
-        .drop_duplicates("run_id")
-        .sort_values(["start_time", "run_id"], na_position="last", kind="stable")
+        df.loc[:, ["content_hash", "run_id", "start_time"]]
+        .drop_duplicates("content_hash")
+        .sort_values(["start_time", "run_id", "content_hash"], na_position="last", kind="stable")
         .reset_index(drop=True)
     )
-    number = pd.Series(range(1, len(runs) + 1), index=runs["run_id"])
-    df.insert(0, "run_number", df["run_id"].map(number).astype("int64"))
+    number = pd.Series(range(1, len(runs) + 1), index=runs["content_hash"])
+    df.insert(0, "run_number", df["content_hash"].map(number).astype("int64"))
+    df = df.drop(columns="content_hash")
     order = ["run_number", "feature", "channel"]
     return df.loc[:, list(TREND_COLUMNS)].sort_values(order, kind="stable").reset_index(drop=True)
 

@@ -1,0 +1,181 @@
+"""``gearbench batch``: many recordings or model runs in parallel, on Dask or in-process.
+
+- ``batch analyze RECORDINGS... | DIR``: features of every recording into one Parquet dataset;
+- ``batch sweep GRID.toml``: model runs over a grid of speed, load and parameters;
+- ``batch trend DATASET``: an HTML page of per-run features against time, run number or speed.
+
+Exit code 0 when every item is done or skipped, 1 when some failed (they are listed; the rest
+is in the dataset), 2 for a usage error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+NAME = "batch"
+HELP = "analyse many recordings or run model sweeps in parallel (in-process or on Dask)"
+ORDER = 70
+
+DEFAULT_ANALYZE_DATASET = "batch-analysis"
+DEFAULT_SWEEP_DATASET = "batch-sweep"
+
+
+def _executor_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("executor")
+    g.add_argument(
+        "--executor",
+        choices=("local", "dask"),
+        default=None,
+        help="local: in this process (default); dask: a LocalCluster here, or --scheduler",
+    )
+    g.add_argument(
+        "--workers", type=int, default=None, help="LocalCluster worker processes (default: cores)"
+    )
+    g.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDR",
+        help="an existing Dask scheduler, tcp://host:port",
+    )
+    g.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="batch_command", metavar="ACTION", required=True)
+
+    a = sub.add_parser("analyze", help="analyse recordings into a feature dataset")
+    a.add_argument("paths", nargs="+", metavar="RECORDING|DIR", help=".mcap files or directories")
+    a.add_argument(
+        "-o",
+        "--output",
+        default=DEFAULT_ANALYZE_DATASET,
+        metavar="DATASET",
+        help=f"dataset directory (default: {DEFAULT_ANALYZE_DATASET})",
+    )
+    a.add_argument("--validate", action="store_true", help="also score each run against the model")
+    a.add_argument("--rpm", type=float, default=None, help="nominal pinion speed (rpm)")
+    a.add_argument("--teeth-pinion", type=int, default=None)
+    a.add_argument("--teeth-gear", type=int, default=None)
+    _executor_options(a)
+    a.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+    s = sub.add_parser("sweep", help="run a model over a grid of speed, load and parameters")
+    s.add_argument("grid", metavar="GRID.toml", help="the grid (see docs/batch.md)")
+    s.add_argument(
+        "-o",
+        "--output",
+        default=DEFAULT_SWEEP_DATASET,
+        metavar="DATASET",
+        help=f"dataset directory (default: {DEFAULT_SWEEP_DATASET})",
+    )
+    _executor_options(s)
+    s.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+    t = sub.add_parser("trend", help="HTML page of per-run features (the fleet trend)")
+    t.add_argument("dataset", metavar="DATASET", help="a batch dataset directory")
+    t.add_argument(
+        "-o",
+        "--output",
+        default=None,
+        metavar="HTML",
+        help="output page (default: DATASET/_trend.html)",
+    )
+    t.add_argument(
+        "--feature",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="feature to plot (repeatable; default: a few key ones)",
+    )
+    t.add_argument(
+        "--channel",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="channel to plot (repeatable; default: all)",
+    )
+    t.add_argument(
+        "--by",
+        choices=("time", "run", "speed"),
+        default="time",
+        help="x axis: start time, run number or speed (default: time)",
+    )
+    t.add_argument("--json", action="store_true", help="print the plotted rows as JSON")
+
+
+def _spec(args: argparse.Namespace) -> Any:
+    from gearbench.batch.executors import ExecutorSpec
+
+    kind = args.executor
+    if kind is None:
+        kind = "dask" if (args.workers is not None or args.scheduler is not None) else "local"
+    return ExecutorSpec(kind=kind, workers=args.workers, scheduler=args.scheduler)
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    return not args.no_progress and sys.stderr.isatty()
+
+
+def _finish(summary: Any, as_json: bool) -> int:
+    from gearbench.cli.output import print_json
+
+    if as_json:
+        print_json(summary.to_dict())
+    else:
+        print(summary.text())
+    return 1 if summary.failed else 0
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.batch_command == "analyze":
+        from gearbench.batch.analyze import AnalyzeOptions, analyze_batch
+
+        options = AnalyzeOptions(
+            rpm=args.rpm,
+            teeth_pinion=args.teeth_pinion,
+            teeth_gear=args.teeth_gear,
+            validate=args.validate,
+        )
+        summary = analyze_batch(
+            args.paths,
+            args.output,
+            options=options,
+            executor=_spec(args),
+            progress=_progress(args),
+        )
+        return _finish(summary, args.json)
+    if args.batch_command == "sweep":
+        from gearbench.batch.sweep import sweep_batch
+
+        summary = sweep_batch(
+            args.grid, args.output, executor=_spec(args), progress=_progress(args)
+        )
+        return _finish(summary, args.json)
+    return _trend(args)
+
+
+def _trend(args: argparse.Namespace) -> int:
+    from gearbench.batch.trend import trend_table, write_trend_html
+    from gearbench.cli.output import print_json
+
+    table = trend_table(args.dataset, features=args.feature, channels=args.channel)
+    out = Path(args.output) if args.output else Path(args.dataset) / "_trend.html"
+    write_trend_html(table, out, by=args.by, title=f"Fleet trend: {args.dataset}")
+    n_runs = int(table["run_number"].nunique())
+    if args.json:
+        print_json(
+            {
+                "html": str(out),
+                "n_runs": n_runs,
+                "features": list(dict.fromkeys(table["feature"])),
+                "rows": table.assign(start_time=table["start_time"].astype(str)).to_dict(
+                    orient="records"
+                ),
+            }
+        )
+    else:
+        print(f"trend of {n_runs} runs, {table['feature'].nunique()} features -> {out}")
+    return 0
