@@ -124,7 +124,18 @@ def plot_trend(table: pd.DataFrame, *, by: TrendAxis = "time") -> Any:
     for ax, feat in zip(axes[:, 0], feats, strict=True):
         sub = table[table["feature"] == feat].sort_values(xcol, kind="stable")
         for chan, rows in sub.groupby("channel", sort=True):
-            ax.plot(rows[xcol], rows["value"], "-", lw=0.8, alpha=0.7, label=str(chan))
+            # several runs at one x (a sweep over more than speed): no line through them
+            style = "-" if rows[xcol].is_unique else ""
+            ax.plot(
+                rows[xcol],
+                rows["value"],
+                style,
+                marker=".",
+                ms=3,
+                lw=0.8,
+                alpha=0.7,
+                label=str(chan),
+            )
         for fault, rows in sub.groupby("fault", sort=True):
             ax.scatter(rows[xcol], rows["value"], s=14, color=colours[fault], zorder=3)
         unit = sub["unit"].iloc[0] if len(sub) else ""
