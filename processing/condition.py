@@ -1,0 +1,168 @@
+"""Time-synchronous averaging and the gear condition indicators FM0, FM4, NA4, M6A, M8A, ER.
+
+Definitions (after Lebold et al. 2000 and MATLAB ``gearConditionMetrics``; the literature uses
+"residual" and "difference" inconsistently, so here they are exactly):
+
+- TSA ``y``: the signal resampled to uniform angle of the monitored shaft
+  (:func:`processing.orders.angular_resample`, ``P`` points per revolution) and averaged over
+  its ``R`` complete revolutions. Its DFT over one revolution has one bin per shaft order.
+- regular ``g``: the components of ``y`` at shaft orders ``1..n_shaft_orders`` and at the mesh
+  orders ``h z`` (``z`` the teeth of that shaft, ``h = 1..n_mesh_harmonics``).
+- residual ``r = y - mean(y) - g``.
+- difference ``d = r - `` the components at orders ``h z +- 1..n_sideband_orders``.
+- ``FM0 = (max y - min y) / sum_h A(h z)``, A the peak amplitude of mesh order ``h z`` in y.
+- ``FM4 = P sum (d - dbar)^4 / [sum (d - dbar)^2]^2``  (3 for Gaussian d)
+- ``M6A = P^2 sum (d - dbar)^6 / [sum (d - dbar)^2]^3`` (15 for Gaussian d)
+- ``M8A = P^3 sum (d - dbar)^8 / [sum (d - dbar)^2]^4`` (105 for Gaussian d)
+- ``NA4``: the revolutions are split into ``M`` consecutive records; ``r_j`` is the residual
+  of record ``j``'s TSA; ``NA4 = P sum_i (r_Mi - rbar_M)^4 / [(1/M) sum_j sum_i (r_ji -
+  rbar_j)^2]^2`` (the last record's fourth moment over the run's average variance; 3 for
+  Gaussian r and a stationary variance).
+- ``ER = rms(d) / rms(g)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.fft
+from numpy.typing import ArrayLike, NDArray
+
+from processing.errors import ProcessingError
+from processing.orders import angular_resample
+
+
+@dataclass(frozen=True)
+class TSAResult:
+    """A time-synchronous average and its per-record averages.
+
+    Attributes
+    ----------
+    signal : ndarray, shape (samples_per_rev,)
+        The TSA over all complete revolutions (signal unit).
+    records : ndarray, shape (n_records, samples_per_rev)
+        TSA of each of ``n_records`` consecutive groups of revolutions (for NA4).
+    n_revolutions : int
+    samples_per_rev : int
+    shaft_hz : float
+        Shaft rate used for resampling (Hz); mean rate for a speed profile.
+    """
+
+    signal: NDArray[np.float64]
+    records: NDArray[np.float64]
+    n_revolutions: int
+    samples_per_rev: int
+    shaft_hz: float
+
+
+def tsa(
+    x: ArrayLike,
+    fs: float,
+    shaft_hz: float | ArrayLike,
+    *,
+    samples_per_rev: int = 1024,
+    n_records: int = 1,
+) -> TSAResult:
+    """Time-synchronous average of ``x`` (1-D) over revolutions of a shaft turning at ``shaft_hz``.
+
+    ``shaft_hz`` is a constant or one value per sample (Hz). The revolutions are split into
+    ``n_records`` consecutive equal groups (the remainder is dropped from ``records``).
+    """
+    rev = angular_resample(x, fs, shaft_hz, samples_per_rev=samples_per_rev)
+    n_rev = rev.shape[0]
+    if not 1 <= n_records <= n_rev:
+        raise ProcessingError(f"n_records must be in 1..{n_rev} (revolutions), got {n_records}")
+    per = n_rev // n_records
+    records = rev[: per * n_records].reshape(n_records, per, samples_per_rev).mean(axis=1)
+    f = np.asarray(shaft_hz, dtype=np.float64)
+    return TSAResult(rev.mean(axis=0), records, n_rev, samples_per_rev, float(f.mean()))
+
+
+def _order_mask(p: int, orders: list[int]) -> NDArray[np.bool_]:
+    mask = np.zeros(p // 2 + 1, dtype=bool)
+    for o in orders:
+        if 0 < o <= p // 2:
+            mask[o] = True
+    return mask
+
+
+def _components(y: NDArray[np.float64], mask: NDArray[np.bool_]) -> NDArray[np.float64]:
+    spec = scipy.fft.rfft(y, axis=-1)
+    return np.asarray(scipy.fft.irfft(np.where(mask, spec, 0.0), n=y.shape[-1], axis=-1))
+
+
+def decompose(
+    y: ArrayLike,
+    *,
+    teeth: int,
+    n_mesh_harmonics: int = 3,
+    n_shaft_orders: int = 3,
+    n_sideband_orders: int = 1,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Split a TSA (last axis = one revolution) into (regular g, residual r, difference d)."""
+    arr = np.asarray(y, dtype=np.float64)
+    p = arr.shape[-1]
+    if teeth * n_mesh_harmonics > p // 2:
+        raise ProcessingError(
+            f"samples_per_rev {p} too small for mesh order {teeth} x {n_mesh_harmonics} "
+            f"harmonics (needs > {2 * teeth * n_mesh_harmonics})"
+        )
+    mesh = [h * teeth for h in range(1, n_mesh_harmonics + 1)]
+    regular_orders = list(range(1, n_shaft_orders + 1)) + mesh
+    sb = [m + s * k for m in mesh for k in range(1, n_sideband_orders + 1) for s in (-1, 1)]
+    g = _components(arr, _order_mask(p, regular_orders))
+    r = arr - arr.mean(axis=-1, keepdims=True) - g
+    d = r - _components(arr, _order_mask(p, [o for o in sb if o not in regular_orders]))
+    return g, r, d
+
+
+def normalized_moment(x: ArrayLike, k: int) -> float:
+    """``N^(k/2-1) sum (x - xbar)^k / [sum (x - xbar)^2]^(k/2)`` (k = 4: kurtosis)."""
+    arr = np.asarray(x, dtype=np.float64).ravel()
+    c = arr - arr.mean()
+    m2 = float(np.sum(c * c))
+    if m2 <= 0:
+        return math.nan
+    n = arr.size
+    return float(n ** (k / 2 - 1) * np.sum(c**k) / m2 ** (k / 2))
+
+
+def fm4(d: ArrayLike) -> float:
+    """FM4 of a difference signal: its kurtosis (3 for Gaussian)."""
+    return normalized_moment(d, 4)
+
+
+def condition_indicators(
+    result: TSAResult,
+    *,
+    teeth: int,
+    n_mesh_harmonics: int = 3,
+    n_shaft_orders: int = 3,
+    n_sideband_orders: int = 1,
+) -> dict[str, float]:
+    """FM0, FM4, NA4, M6A, M8A and ER of one TSA (definitions in the module notes)."""
+    kw = {
+        "teeth": teeth,
+        "n_mesh_harmonics": n_mesh_harmonics,
+        "n_shaft_orders": n_shaft_orders,
+        "n_sideband_orders": n_sideband_orders,
+    }
+    y = result.signal
+    g, _r, d = decompose(y, **kw)
+    p = y.size
+    spec = scipy.fft.rfft(y)
+    mesh_amp = sum(2 * abs(spec[h * teeth]) / p for h in range(1, n_mesh_harmonics + 1))
+    _g, r_rec, _d = decompose(result.records, **kw)
+    r_last = r_rec[-1] - r_rec[-1].mean()
+    var_avg = float(np.mean(np.sum((r_rec - r_rec.mean(axis=-1, keepdims=True)) ** 2, axis=-1)))
+    rms_g = float(np.sqrt(np.mean(g * g)))
+    return {
+        "fm0": float((y.max() - y.min()) / mesh_amp) if mesh_amp > 0 else math.nan,
+        "fm4": normalized_moment(d, 4),
+        "m6a": normalized_moment(d, 6),
+        "m8a": normalized_moment(d, 8),
+        "na4": float(p * np.sum(r_last**4) / var_avg**2) if var_avg > 0 else math.nan,
+        "er": float(np.sqrt(np.mean((d - d.mean()) ** 2)) / rms_g) if rms_g > 0 else math.nan,
+    }

@@ -1,0 +1,251 @@
+"""Mesh-line detection: sub-bin line fits, noise floor, tachometer-free speed, sidebands.
+
+Line model. In an averaged amplitude spectrum (``processing.spectra.Spectrum``) a steady tone
+of peak amplitude ``A`` at ``f0`` gives, in bin ``k``, the mean power
+``P_k = A^2 K(k - f0/df)^2 + N`` with ``K`` the window's exact kernel
+(:func:`processing.spectra.window_kernel`) and ``N`` the local noise power per bin. For a given
+``f0`` the least-squares ``A^2 = sum (P_k - N) K_k^2 / sum K_k^4`` over the main-lobe bins;
+:func:`fit_line` minimises the residual over ``f0`` (``scipy.optimize.minimize_scalar``), which
+locates a flat-top line to better than 0.01 bin and corrects the scalloping of any window.
+
+Noise floor: the median of ``P`` over bins near the line that lie outside every expected line's
+main lobe, divided by the median/mean ratio of the averaged-periodogram distribution
+(Gamma with shape = number of averages), so it estimates the mean noise power per bin.
+Significance: ``snr_db = 10 log10(A^2 / N)``.
+
+Speed: a comb search over candidate mesh frequencies scores, for each candidate, the clipped
+SNR (dB) at harmonics ``h f_m`` (weight 1/h) and at their first shaft-rate sidebands; the best
+candidate is refined by line fits of every significant harmonic, combined as
+``f_m = sum(w_h f_h / h) / sum(w_h)`` with ``w_h = h^2 A_h^2 / N_h`` (inverse variance).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.ndimage
+import scipy.optimize
+import scipy.stats
+from numpy.typing import ArrayLike, NDArray
+
+from processing.errors import ProcessingError
+from processing.spectra import (
+    MAIN_LOBE_HALF_WIDTH_BINS,
+    WindowName,
+    _check_signal,
+    get_window,
+    window_kernel,
+)
+
+Shaft = str  # "pinion" | "gear"
+
+
+@dataclass(frozen=True)
+class LineFit:
+    """A fitted spectral line: frequency (Hz), peak amplitude (unit), noise power, SNR."""
+
+    frequency_hz: float
+    amplitude: float
+    noise_power: float
+    snr_db: float
+    residual: float  # relative rms misfit of the kernel model over the fitted bins
+
+
+def _fit_bins(window: str, centre_bin: float) -> NDArray[np.int64]:
+    half = {"boxcar": 1, "hann": 1, "flattop": 2}[window]
+    k0 = round(centre_bin)
+    return np.arange(k0 - half, k0 + half + 1)
+
+
+def _ls_amplitude2(
+    p: NDArray[np.float64], kern: NDArray[np.float64], noise: float
+) -> tuple[float, float]:
+    k2 = kern * kern
+    a2 = float(np.sum((p - noise) * k2) / max(np.sum(k2 * k2), 1e-300))
+    a2 = max(a2, 0.0)
+    res = float(np.sum((p - noise - a2 * k2) ** 2))
+    return a2, res
+
+
+def fit_line(
+    power: NDArray[np.float64],
+    df: float,
+    nperseg: int,
+    window: WindowName,
+    f_guess: float,
+    *,
+    noise_power: float = 0.0,
+    fit_frequency: bool = True,
+    search_bins: float = 0.75,
+) -> LineFit:
+    """Fit one line to an averaged power spectrum (see the module notes).
+
+    Parameters
+    ----------
+    power : ndarray, shape (n_bins,)
+        Mean squared peak-amplitude spectrum (``Spectrum.power`` of one channel).
+    df : float
+        Bin spacing (Hz).
+    nperseg : int
+        Segment length the spectrum was computed with (sets the kernel).
+    window : str
+    f_guess : float
+        Expected line frequency (Hz).
+    noise_power : float
+        Noise power per bin to subtract (same unit as ``power``).
+    fit_frequency : bool
+        If False the frequency stays at ``f_guess`` and only the amplitude is fitted.
+    search_bins : float
+        Half-width of the frequency search around ``f_guess`` (bins).
+    """
+    n_bins = power.shape[-1]
+    centre = f_guess / df
+
+    def evaluate(c: float) -> tuple[float, float, NDArray[np.int64]]:
+        bins = _fit_bins(window, c)
+        bins = bins[(bins >= 0) & (bins < n_bins)]
+        kern = window_kernel(window, nperseg, bins - c)
+        a2, res = _ls_amplitude2(power[bins], kern, noise_power)
+        return a2, res, bins
+
+    if fit_frequency:
+        opt = scipy.optimize.minimize_scalar(
+            lambda c: evaluate(c)[1],
+            bounds=(centre - search_bins, centre + search_bins),
+            method="bounded",
+            options={"xatol": 1e-5},
+        )
+        centre = float(opt.x)
+    a2, res, bins = evaluate(centre)
+    scale = float(np.sqrt(np.mean(power[bins] ** 2))) if bins.size else 1.0
+    snr = 10 * math.log10(a2 / noise_power) if noise_power > 0 and a2 > 0 else math.inf
+    if a2 <= 0:
+        snr = -math.inf
+    return LineFit(
+        frequency_hz=centre * df,
+        amplitude=math.sqrt(a2),
+        noise_power=noise_power,
+        snr_db=snr,
+        residual=math.sqrt(res / max(len(bins), 1)) / scale if scale > 0 else 0.0,
+    )
+
+
+def noise_power_floor(
+    power: NDArray[np.float64],
+    df: float,
+    centre_hz: float,
+    *,
+    half_width_hz: float,
+    exclude_hz: Sequence[float] = (),
+    window: WindowName = "flattop",
+    averages: int = 1,
+) -> float:
+    """Mean noise power per bin near ``centre_hz``, from the median of line-free bins.
+
+    Bins within the main lobe (plus one bin) of any frequency in ``exclude_hz`` are left out.
+    The median of an average of ``averages`` periodogram bins is below its mean; the result is
+    divided by ``gamma(averages).median() / averages`` to estimate the mean.
+    """
+    n_bins = power.shape[-1]
+    lo = max(1, int((centre_hz - half_width_hz) / df))
+    hi = min(n_bins, int((centre_hz + half_width_hz) / df) + 1)
+    idx = np.arange(lo, hi)
+    mask = np.ones(idx.size, dtype=bool)
+    guard = MAIN_LOBE_HALF_WIDTH_BINS[window] + 1
+    for f in exclude_hz:
+        mask &= np.abs(idx - f / df) > guard
+    vals = power[idx[mask]] if mask.sum() >= 8 else power[idx]
+    if vals.size == 0:
+        return 0.0
+    ratio = float(scipy.stats.gamma(max(averages, 1)).median()) / max(averages, 1)
+    return float(np.median(vals)) / ratio
+
+
+def snr_spectrum_db(power: NDArray[np.float64], *, floor_bins: int = 257) -> NDArray[np.float64]:
+    """Power over its running median (dB, clipped at 0), for comb searches."""
+    floor = scipy.ndimage.median_filter(power, size=floor_bins, mode="nearest")
+    snr = 10 * np.log10(np.maximum(power, 1e-300) / np.maximum(floor, 1e-300))
+    return np.maximum(snr, 0.0)
+
+
+def comb_search(
+    snr_db: NDArray[np.float64],
+    df: float,
+    *,
+    f_lo: float,
+    f_hi: float,
+    f_max: float,
+    teeth_pinion: int,
+    teeth_gear: int,
+    n_harmonics: int = 3,
+) -> float:
+    """Mesh frequency (Hz, bin accuracy) maximising the harmonic + sideband comb score.
+
+    ``snr_db`` is a clipped SNR spectrum (sum over channels allowed). Candidates run from
+    ``f_lo`` to ``f_hi`` in steps of ``df / n_harmonics``; lines above ``f_max`` score 0.
+    """
+    if not 0 < f_lo < f_hi:
+        raise ProcessingError(f"comb search range must satisfy 0 < f_lo < f_hi, got {f_lo}, {f_hi}")
+    n_bins = snr_db.shape[-1]
+    local = scipy.ndimage.maximum_filter1d(snr_db, size=3, mode="nearest")
+    cands = np.arange(f_lo, f_hi, df / n_harmonics)
+    score = np.zeros_like(cands)
+
+    def gather(freqs: NDArray[np.float64]) -> NDArray[np.float64]:
+        k = np.rint(freqs / df).astype(np.int64)
+        ok = (freqs <= f_max) & (k >= 0) & (k < n_bins)
+        out = np.zeros_like(freqs)
+        out[ok] = local[k[ok]]
+        return out
+
+    for h in range(1, n_harmonics + 1):
+        line = h * cands
+        score += gather(line) / h
+        for z in (teeth_pinion, teeth_gear):
+            fs_shaft = cands / z
+            score += 0.5 * (gather(line + fs_shaft) + gather(line - fs_shaft)) / h
+    if not np.any(score > 0):
+        raise ProcessingError(
+            f"no mesh line found between {f_lo:.4g} and {f_hi:.4g} Hz: the spectrum has no "
+            "line above its noise floor there (dead channel or wrong speed range?)"
+        )
+    return float(cands[int(np.argmax(score))])
+
+
+def refine_tone(
+    x: ArrayLike,
+    fs: float,
+    f_guess: float,
+    *,
+    window: WindowName = "hann",
+    search_hz: float | None = None,
+) -> tuple[float, float]:
+    """Frequency (Hz) and peak amplitude of a tone by maximising the windowed DTFT magnitude.
+
+    ``|sum w[n] x[n] exp(-2j pi f n / fs)|`` is maximised over ``f`` within ``search_hz``
+    (default one bin, fs/len(x)) of ``f_guess``; amplitude ``2 |X(f)| / sum(w)``.
+    """
+    arr = np.asarray(x, dtype=np.float64)
+    _check_signal(arr)
+    if arr.ndim != 1:
+        raise ProcessingError(f"x must be 1-D, got shape {arr.shape}")
+    n = arr.size
+    w = get_window(window, n)
+    xw = arr * w
+    t = np.arange(n) / fs
+    width = search_hz if search_hz is not None else fs / n
+
+    def neg_mag(f: float) -> float:
+        return -float(np.abs(np.dot(xw, np.exp(-2j * np.pi * f * t))))
+
+    opt = scipy.optimize.minimize_scalar(
+        neg_mag,
+        bounds=(f_guess - width, f_guess + width),
+        method="bounded",
+        options={"xatol": 1e-9 * max(f_guess, 1.0)},
+    )
+    f0 = float(opt.x)
+    return f0, 2.0 * -neg_mag(f0) / float(np.sum(w))

@@ -1,0 +1,177 @@
+"""Waveform metrics (block-wise), band RMS from spectra, ISO 20816-style zones, SER.
+
+- RMS ``sqrt(mean x^2)``, peak ``max |x|``, peak-to-peak ``max x - min x``, crest factor
+  ``peak / rms``, kurtosis ``n sum (x - xbar)^4 / [sum (x - xbar)^2]^2`` (Pearson: 3 for
+  Gaussian). :class:`MomentAccumulator` merges per-block central moments (Pebay 2008), so an
+  hour of samples gives the same numbers as one array, in bounded memory.
+- Band RMS of velocity from an acceleration spectrum by omega arithmetic:
+  ``v_rms^2 = sum_{lo <= f_k <= hi} PSD_a(f_k) / (2 pi f_k)^2 df``.
+- Zones: ISO 10816-1 / 20816-1 broadband velocity RMS (10-1000 Hz) boundaries A/B, B/C, C/D
+  in mm/s per machine class (I: small machines up to 15 kW; II: medium 15-75 kW or up to
+  300 kW on special foundations; III: large, rigid foundations; IV: large, soft foundations):
+  I 0.71/1.8/4.5, II 1.12/2.8/7.1, III 1.8/4.5/11.2, IV 2.8/7.1/18. These are the commonly
+  quoted values (secondary sources; check the standard before an acceptance decision).
+- SER (sideband energy ratio) of harmonic h and one shaft:
+  ``sum_{n=1..N_sb} (A(h f_m + n f_s) + A(h f_m - n f_s)) / A(h f_m)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from processing.errors import ProcessingError
+
+MachineClass = Literal["I", "II", "III", "IV"]
+
+ISO_ZONE_LIMITS_MM_S: dict[str, tuple[float, float, float]] = {
+    "I": (0.71, 1.8, 4.5),
+    "II": (1.12, 2.8, 7.1),
+    "III": (1.8, 4.5, 11.2),
+    "IV": (2.8, 7.1, 18.0),
+}
+
+
+@dataclass(frozen=True)
+class WaveformMetrics:
+    """RMS, peak, peak-to-peak, crest factor, kurtosis, mean of one signal (signal unit)."""
+
+    rms: float
+    peak: float
+    peak_to_peak: float
+    crest_factor: float
+    kurtosis: float
+    mean: float
+    n_samples: int
+
+
+class MomentAccumulator:
+    """Running count, mean, central moments 2..4, min, max and max |x| per channel."""
+
+    def __init__(self, n_channels: int) -> None:
+        self.n = 0
+        self.mean = np.zeros(n_channels)
+        self.m2 = np.zeros(n_channels)
+        self.m3 = np.zeros(n_channels)
+        self.m4 = np.zeros(n_channels)
+        self.min = np.full(n_channels, np.inf)
+        self.max = np.full(n_channels, -np.inf)
+
+    def update(self, x: NDArray[np.floating], *, higher: bool = True) -> None:
+        """Merge the block ``(n_channels, n)``; ``higher=False`` skips the 3rd/4th moments."""
+        nb = x.shape[-1]
+        if nb == 0:
+            return
+        xb = np.asarray(x, dtype=np.float64)
+        mb = xb.mean(axis=-1)
+        c = xb - mb[:, None]
+        c2 = c * c
+        m2b = c2.sum(axis=-1)
+        if higher:
+            m3b = (c2 * c).sum(axis=-1)
+            m4b = np.einsum("ij,ij->i", c2, c2)
+        else:
+            m3b = m4b = np.zeros_like(m2b)
+        self.min = np.minimum(self.min, xb.min(axis=-1))
+        self.max = np.maximum(self.max, xb.max(axis=-1))
+        na = self.n
+        if na == 0:
+            self.n, self.mean, self.m2, self.m3, self.m4 = nb, mb, m2b, m3b, m4b
+            return
+        n = na + nb
+        delta = mb - self.mean
+        d_n = delta / n
+        m2 = self.m2 + m2b + delta * d_n * na * nb
+        m3 = (
+            self.m3
+            + m3b
+            + delta * d_n * d_n * na * nb * (na - nb)
+            + 3 * d_n * (na * m2b - nb * self.m2)
+        )
+        m4 = (
+            self.m4
+            + m4b
+            + delta * d_n**3 * na * nb * (na * na - na * nb + nb * nb)
+            + 6 * d_n * d_n * (na * na * m2b + nb * nb * self.m2)
+            + 4 * d_n * (na * m3b - nb * self.m3)
+        )
+        self.n, self.mean, self.m2, self.m3, self.m4 = n, self.mean + d_n * nb, m2, m3, m4
+
+    def metrics(self, channel: int) -> WaveformMetrics:
+        """The metrics of channel ``channel`` so far."""
+        if self.n == 0:
+            raise ProcessingError("no samples accumulated")
+        n = self.n
+        mean = float(self.mean[channel])
+        var = float(self.m2[channel]) / n
+        rms = math.sqrt(mean * mean + var)
+        peak = max(abs(float(self.min[channel])), abs(float(self.max[channel])))
+        m2 = float(self.m2[channel])
+        return WaveformMetrics(
+            rms=rms,
+            peak=peak,
+            peak_to_peak=float(self.max[channel] - self.min[channel]),
+            crest_factor=peak / rms if rms > 0 else math.nan,
+            kurtosis=n * float(self.m4[channel]) / (m2 * m2) if m2 > 0 else math.nan,
+            mean=mean,
+            n_samples=n,
+        )
+
+
+def waveform_metrics(x: ArrayLike) -> WaveformMetrics:
+    """Metrics of a 1-D array (same definitions as :class:`MomentAccumulator`)."""
+    arr = np.asarray(x, dtype=np.float64).reshape(1, -1)
+    acc = MomentAccumulator(1)
+    acc.update(arr)
+    return acc.metrics(0)
+
+
+def band_velocity_rms(
+    freqs_hz: NDArray[np.float64],
+    psd_acc: NDArray[np.float64],
+    band_hz: tuple[float, float] = (10.0, 1000.0),
+) -> NDArray[np.float64]:
+    """Velocity RMS (m/s) in ``band_hz`` from a one-sided acceleration PSD ((m/s^2)^2/Hz)."""
+    lo, hi = band_hz
+    if not 0 < lo < hi:
+        raise ProcessingError(f"band_hz must satisfy 0 < lo < hi, got {band_hz}")
+    if hi > freqs_hz[-1]:
+        raise ProcessingError(
+            f"band_hz upper edge {hi:g} Hz is above the spectrum's Nyquist {freqs_hz[-1]:g} Hz"
+        )
+    df = float(freqs_hz[1] - freqs_hz[0])
+    if lo < 2 * df:
+        raise ProcessingError(
+            f"band_hz lower edge {lo:g} Hz is below two bins ({2 * df:g} Hz): resolution too coarse"
+        )
+    keep = (freqs_hz >= lo) & (freqs_hz <= hi)
+    w = 2 * np.pi * freqs_hz[keep]
+    return np.asarray(np.sqrt(np.sum(psd_acc[..., keep] / (w * w), axis=-1) * df))
+
+
+def iso_zone(velocity_rms_mm_s: float, machine_class: MachineClass = "I") -> str:
+    """ISO 10816-1/20816-style zone ``A``..``D`` of a broadband velocity RMS (mm/s)."""
+    if machine_class not in ISO_ZONE_LIMITS_MM_S:
+        raise ProcessingError(f"machine_class must be one of I, II, III, IV, got {machine_class!r}")
+    if not math.isfinite(velocity_rms_mm_s) or velocity_rms_mm_s < 0:
+        raise ProcessingError(f"velocity_rms_mm_s must be finite and >= 0, got {velocity_rms_mm_s}")
+    ab, bc, cd = ISO_ZONE_LIMITS_MM_S[machine_class]
+    if velocity_rms_mm_s <= ab:
+        return "A"
+    if velocity_rms_mm_s <= bc:
+        return "B"
+    if velocity_rms_mm_s <= cd:
+        return "C"
+    return "D"
+
+
+def sideband_energy_ratio(carrier_amplitude: float, sideband_amplitudes: Sequence[float]) -> float:
+    """SER: sum of the sideband amplitudes (both sides, N_sb pairs) over the carrier amplitude."""
+    if not carrier_amplitude > 0:
+        return math.nan
+    return float(sum(sideband_amplitudes) / carrier_amplitude)
