@@ -77,7 +77,10 @@ def _model_specs() -> dict[str, ModelSpec]:
         pass
     else:
         specs["contact"] = ModelSpec(
-            "contact", "contact", ContactParams, {"duration_s": 0.5, "out_step_s": 2e-5}
+            "contact",
+            "contact",
+            ContactParams,
+            {"duration_s": 0.5, "out_step_s": 2e-5, "max_step_s": 2e-6},
         )
     return specs
 

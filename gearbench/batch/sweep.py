@@ -109,7 +109,12 @@ def sweep_task(
         from models.contact import simulate_contact
 
         full = simulate_contact(
-            pair, op, params, duration_s=options["duration_s"], out_step_s=options["out_step_s"]
+            pair,
+            op,
+            params,
+            duration_s=options["duration_s"],
+            out_step_s=options["out_step_s"],
+            max_step_s=options["max_step_s"],
         )
         resp = full.last_periods(CONTACT_STEADY_PERIODS)
         info = {"unstable": float(full.unstable)}
