@@ -47,10 +47,16 @@ METRIC_KINDS: dict[str, tuple[str, str]] = {
         r"sideband_.+_amplitude",
         "peak acceleration amplitude of a shaft-rate sideband at the sensor (m/s^2)",
     ),
-    "velocity_rms": (r"velocity_rms", "RMS vibration velocity at the sensor in the band (m/s)"),
-    "velocity_pp": (r"velocity_pp", "peak-to-peak vibration velocity at the sensor (m/s)"),
+    "velocity_rms": (
+        r"velocity_rms(_band)?",
+        "RMS vibration velocity at the sensor, broadband or in the ISO band (m/s)",
+    ),
+    "velocity_pp": (
+        r"velocity_(pp|peak_to_peak)",
+        "peak-to-peak vibration velocity at the sensor (m/s)",
+    ),
     "displacement_pp": (
-        r"displacement_pp",
+        r"displacement_(pp|peak_to_peak)",
         "peak-to-peak vibration displacement at the sensor (m): x tangential, y radial",
     ),
     "mesh_force_mean": (r"mesh_force_mean", "mean dynamic mesh force along the LOA (N)"),

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
+from gearbench.cli.output import add_json_flag, print_json
 
 NAME = "run"
 HELP = "run the main job: a synthetic bench run recorded, analysed, simulated, scored, reported"
@@ -11,13 +14,80 @@ ORDER = 0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    parser.add_argument("--rpm", type=float, default=800.0, help="pinion speed (rpm), default 800")
+    parser.add_argument(
+        "--torque", type=float, default=165.0, help="load torque on the gear (N m), default 165"
+    )
+    parser.add_argument("--fault", default="healthy", help="fault scenario (default: healthy)")
+    parser.add_argument(
+        "--duration", type=float, default=10.0, help="length of the run (s), default 10"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    parser.add_argument(
+        "--model",
+        choices=("lumped", "contact", "both"),
+        default="both",
+        help="model(s) to simulate and score (default: both)",
+    )
+    parser.add_argument(
+        "-o",
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="output folder for everything (default: recording in recordings/, "
+        "report and .rrd in out/<run id>/)",
+    )
+    parser.add_argument(
+        "--tolerances",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="TOML file of tolerances per metric (see docs/validation.md)",
+    )
+    parser.add_argument(
+        "--calibrate", action="store_true", help="also calibrate the lumped model (slower)"
+    )
+    parser.add_argument("--no-rrd", action="store_true", help="skip the Rerun .rrd file")
+    add_json_flag(parser)
 
 
 def run(args: argparse.Namespace) -> int:
-    print(
-        "gearbench run: not built yet: acquisition, recording, processing, models, validation, "
-        "report and Rerun stages are still being implemented",
-        file=sys.stderr,
+    from acquisition.faults import FAULTS
+    from gearbench.errors import UsageError
+    from gearbench.pipeline import (
+        RunConfig,
+        StagesNotBuilt,
+        format_summary,
+        load_tolerances,
+        run_main_job,
+        stderr_progress,
     )
-    return 1
+    from models.geometry import OperatingPoint
+
+    if args.fault not in FAULTS:
+        raise UsageError(f"--fault must be one of {', '.join(FAULTS)}; got {args.fault!r}")
+    OperatingPoint(args.rpm, args.torque)  # validates speed and torque (ParameterError)
+    models = ("lumped", "contact") if args.model == "both" else (args.model,)
+    cfg = RunConfig(
+        speed_rpm=args.rpm,
+        load_torque_nm=args.torque,
+        fault=args.fault,
+        duration_s=args.duration,
+        seed=args.seed,
+        models=models,
+        out_dir=args.out,
+        tolerances=load_tolerances(args.tolerances),
+        rerun=not args.no_rrd,
+        calibrate=args.calibrate,
+    )
+    try:
+        result = run_main_job(cfg, progress=None if args.json else stderr_progress)
+    except StagesNotBuilt as exc:
+        print(f"gearbench run: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print_json(result.to_dict())
+    else:
+        print(format_summary(result))
+    return 0

@@ -1,0 +1,70 @@
+"""``gearbench validate REC``: score a recording against the gear models and write a report."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gearbench.cli.output import add_json_flag, print_json
+
+NAME = "validate"
+HELP = "score a recording against the lumped and/or contact model; HTML/JSON/Parquet report"
+ORDER = 60
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recording", type=Path, metavar="REC", help="an MCAP recording")
+    parser.add_argument(
+        "--model",
+        choices=("lumped", "contact", "both"),
+        default="lumped",
+        help="model(s) to score against (default: lumped)",
+    )
+    parser.add_argument(
+        "-o",
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="output folder for the report (default: out/<recording name>)",
+    )
+    parser.add_argument(
+        "--tolerances",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="TOML file of tolerances per metric (see docs/validation.md)",
+    )
+    parser.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="also fit lumped support stiffness/damping/mesh-stiffness variation to the recording",
+    )
+    parser.add_argument("--rrd", action="store_true", help="also save Rerun views (views.rrd)")
+    add_json_flag(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gearbench.pipeline import (
+        format_summary,
+        load_tolerances,
+        stderr_progress,
+        validate_recording,
+    )
+
+    models = ("lumped", "contact") if args.model == "both" else (args.model,)
+    tol = load_tolerances(args.tolerances)
+    result = validate_recording(
+        args.recording,
+        models=models,
+        tolerances=tol,
+        out_dir=args.out,
+        calibrate=args.calibrate,
+        rerun=args.rrd,
+        progress=None if args.json else stderr_progress,
+    )
+    if args.json:
+        print_json(result.to_dict())
+    else:
+        print(format_summary(result))
+    return 0 if result.overall == "pass" else 1
