@@ -1,0 +1,132 @@
+"""``gearbench view REC``: open a recording in Rerun with its analysis and model overlays."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+NAME = "view"
+HELP = "open a recording in Rerun (traces, spectra, detections, model overlays); save or serve it"
+ORDER = 40
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recording", type=Path, metavar="REC", help="MCAP recording")
+    parser.add_argument("--save", type=Path, metavar="OUT.rrd", help="write a Rerun .rrd file")
+    parser.add_argument(
+        "--serve",
+        action="store_true",
+        help="serve the web viewer on 127.0.0.1 (prints the address; Ctrl-C stops it)",
+    )
+    parser.add_argument(
+        "--serve-seconds",
+        type=float,
+        default=None,
+        metavar="S",
+        help="with --serve: stop serving after S seconds instead of waiting for Ctrl-C",
+    )
+    parser.add_argument(
+        "--connect", metavar="URL", help="stream to a running viewer (rerun+http://HOST:PORT/proxy)"
+    )
+    parser.add_argument(
+        "--no-analysis", action="store_true", help="do not analyse (display spectrum only)"
+    )
+    parser.add_argument(
+        "--model",
+        choices=("lumped", "contact", "both", "none"),
+        default="lumped",
+        help="model overlay: predicted mesh lines at the sensors and model traces (default lumped)",
+    )
+    parser.add_argument(
+        "--max-points",
+        type=int,
+        default=None,
+        metavar="N",
+        help="points per channel drawn at full rate; longer traces become min/max envelopes "
+        "(default 500000)",
+    )
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from gearbench.cli.output import print_json
+    from gearbench.errors import UsageError
+    from gearbench.viz.logger import ViewSettings
+    from gearbench.viz.models import model_names, run_models, sensor_lines
+    from gearbench.viz.offline import log_recording
+    from gearbench.viz.viewer import WebViewer, has_display, no_display_hint
+
+    rec_path: Path = args.recording
+    if not rec_path.exists():
+        raise FileNotFoundError(2, "No such file or directory", str(rec_path))
+    if args.serve_seconds is not None and not args.serve:
+        raise UsageError("--serve-seconds needs --serve")
+    spawn = False
+    if not (args.save or args.serve or args.connect):
+        if not has_display():
+            raise UsageError(no_display_hint(f"gearbench view {rec_path}"))
+        spawn = True
+    settings = ViewSettings()
+    if args.max_points is not None:
+        settings = replace(settings, max_trace_points=args.max_points)
+    names = model_names(args.model)
+
+    from acquisition.replay import ReplaySource
+
+    head = ReplaySource(rec_path)
+    md, channels = head.metadata, head.stream.channels
+    models = run_models(md, names)
+    lines = {r.model: sensor_lines(r, channels, md) for r in models}
+
+    viewer = WebViewer().start() if args.serve else None
+    try:
+        summary = log_recording(
+            rec_path,
+            save=args.save,
+            compute_analysis=not args.no_analysis,
+            models=models,
+            model_lines=lines,
+            connect=args.connect,
+            viewer=viewer,
+            spawn=spawn,
+            settings=settings,
+        )
+        if args.json:
+            print_json(summary)
+        else:
+            how = (
+                "full rate"
+                if summary.decimation == 1
+                else (f"min/max envelopes of {summary.decimation} samples")
+            )
+            print(
+                f"{rec_path}: {len(summary.channels)} channels, {summary.duration_s:.1f} s "
+                f"({how}), analysis {'yes' if summary.analysis else 'no'}, models "
+                f"{', '.join(summary.models) or 'none'}; logged in {summary.elapsed_s:.1f} s"
+            )
+            if summary.rrd:
+                print(f"saved {summary.rrd} (open it with: rerun {summary.rrd})")
+            if args.connect:
+                print(f"sent to {args.connect}")
+        if viewer is not None:
+            print(
+                f"web viewer: {viewer.web_url} (127.0.0.1 only; Ctrl-C stops it)",
+                file=sys.stderr if args.json else sys.stdout,
+                flush=True,
+            )
+            try:
+                if args.serve_seconds is not None:
+                    time.sleep(args.serve_seconds)
+                else:
+                    while True:
+                        time.sleep(3600)
+            except KeyboardInterrupt:
+                pass
+    finally:
+        if viewer is not None:
+            viewer.stop()
+    return 0

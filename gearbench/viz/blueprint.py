@@ -1,0 +1,96 @@
+"""The default Rerun layout a bench engineer wants first.
+
+Top row: the four acceleration traces (tabs for velocity, displacement and model traces) and
+the velocity RMS trend. Middle row: the averaged spectrum of each channel with the detected mesh
+harmonics (red) and sidebands (orange) and the model's predicted lines (green: lumped, purple:
+contact) on the same axes. Bottom row: the spectrograms and the text log of events and
+detections.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import rerun.blueprint as rrb
+
+from gearbench.viz import paths
+
+DEFAULT_CHANNELS: tuple[str, ...] = ("pinion_x", "pinion_y", "gear_x", "gear_y")
+
+
+MODELS: tuple[str, ...] = ("lumped", "contact")
+
+
+def _spectrum_view(channel: str) -> rrb.BarChartView:
+    return rrb.BarChartView(
+        origin="/",
+        contents=[
+            paths.spectrum(channel),
+            f"/detections/{channel}/**",
+            *[paths.model_spectrum(m, channel) for m in MODELS],
+        ],
+        name=f"spectrum {channel} (m/s^2 peak vs Hz)",
+    )
+
+
+def default_blueprint(
+    channels: Sequence[str] = DEFAULT_CHANNELS,
+    *,
+    live: bool = False,
+    window_s: float = 2.0,
+) -> rrb.Blueprint:
+    """The default layout for ``channels``.
+
+    Parameters
+    ----------
+    channels : sequence of str
+        Channel names, in display order.
+    live : bool
+        Follow the newest data: traces show the last ``window_s`` seconds.
+    window_s : float
+        Width of the live trace window (s).
+    """
+    trace_range = (
+        rrb.VisibleTimeRange(
+            paths.TIME,
+            start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window_s),
+            end=rrb.TimeRangeBoundary.cursor_relative(),
+        )
+        if live
+        else None
+    )
+
+    def traces(origin: str, name: str) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(origin=origin, name=name, time_ranges=trace_range)
+
+    top = rrb.Horizontal(
+        rrb.Tabs(
+            traces("/bench/accel", "acceleration (m/s^2)"),
+            traces("/bench/velocity", "velocity (m/s)"),
+            traces("/bench/displacement", "displacement (m)"),
+            rrb.TimeSeriesView(origin="/model", name="model traces"),
+            active_tab=0,
+        ),
+        rrb.TimeSeriesView(origin="/bench/velocity_rms_mm_s", name="velocity RMS trend (mm/s)"),
+        column_shares=[3, 1],
+    )
+    spectra = rrb.Grid(*[_spectrum_view(c) for c in channels], grid_columns=2)
+    bottom = rrb.Horizontal(
+        rrb.Tabs(
+            *[
+                rrb.TensorView(
+                    origin=paths.spectrogram(c),
+                    name=f"spectrogram {c} (dB)",
+                    view_fit="Fill",
+                    scalar_mapping=rrb.TensorScalarMapping(colormap="Turbo"),
+                )
+                for c in channels
+            ]
+        ),
+        rrb.TextLogView(origin="/", contents=["/events/**", "/detections/**"], name="events"),
+        column_shares=[1, 1],
+    )
+    return rrb.Blueprint(
+        rrb.Vertical(top, spectra, bottom, row_shares=[3, 4, 2]),
+        collapse_panels=True,
+    )

@@ -1,0 +1,635 @@
+"""Log bench streams, analysis results and model results to a Rerun recording, in bulk.
+
+:class:`BenchLogger` is fed blocks in order (live or replayed, the same code) and sends them with
+``RecordingStream.send_columns`` in batches (never one ``log`` call per sample). It writes the
+entity paths of :mod:`gearbench.viz.paths` on two timelines: ``time`` (absolute, ns since epoch)
+and ``sample`` (sample index). Traces longer than ``ViewSettings.max_trace_points`` samples per
+channel are drawn as min/max envelopes (:class:`gearbench.viz.signals.MinMaxDecimator`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import rerun as rr
+from numpy.typing import NDArray
+
+from acquisition.contracts import Block, RunMetadata, StreamDescription
+from gearbench.errors import UsageError
+from gearbench.viz import paths
+from gearbench.viz.signals import (
+    DisplayIntegrator,
+    IntegratorBand,
+    MinMaxDecimator,
+    RmsTrend,
+    SpectrogramAccumulator,
+    decimation_factor,
+    sample_times_ns,
+    to_db,
+)
+from models.response import DOF_NAMES, Response
+
+FloatArray = NDArray[np.float64]
+
+CHANNEL_COLORS: tuple[tuple[int, int, int], ...] = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+)
+HARMONIC_COLOR = (220, 20, 60)
+SIDEBAND_COLOR = (255, 165, 0)
+MODEL_COLORS: dict[str, tuple[int, int, int]] = {
+    "lumped": (50, 205, 50),
+    "contact": (186, 85, 211),
+}
+SPECTRUM_COLOR = (100, 149, 237)
+
+
+@dataclass(frozen=True, slots=True)
+class ViewSettings:
+    """What the views show and how much of it.
+
+    Parameters
+    ----------
+    max_trace_points : int
+        Largest number of points per channel and trace drawn at full rate. Longer recordings
+        are drawn as min/max envelopes with at most this many points (two per bin).
+    batch_samples : int
+        Samples accumulated before one ``send_columns`` call per entity.
+    spectrum_nperseg : int
+        Frame length of the display spectrum and spectrogram (samples; Hann, no overlap).
+    max_spectrogram_columns : int
+        Spectrogram columns kept for the whole recording; consecutive frames are averaged.
+    rms_interval_s : float
+        Interval of the velocity RMS trend (s).
+    integrated_traces : bool
+        Log velocity and displacement traces (``/bench/velocity``, ``/bench/displacement``).
+    band : IntegratorBand
+        High-pass corner and RMS band of the display integrator (Hz).
+    """
+
+    max_trace_points: int = 500_000
+    batch_samples: int = 65_536
+    spectrum_nperseg: int = 1024
+    max_spectrogram_columns: int = 600
+    rms_interval_s: float = 1.0
+    integrated_traces: bool = True
+    band: IntegratorBand = field(default_factory=IntegratorBand)
+
+    def __post_init__(self) -> None:
+        for name in ("max_trace_points", "batch_samples", "max_spectrogram_columns"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 2:
+                raise UsageError(f"{name} must be an integer >= 2, got {v!r}")
+        if not (math.isfinite(self.rms_interval_s) and self.rms_interval_s > 0):
+            raise UsageError(f"rms_interval_s must be > 0, got {self.rms_interval_s!r}")
+
+
+def _rows(obj: Any, fields: Sequence[str]) -> list[dict[str, Any]]:
+    """Rows of a table-like object (DataFrame, sequence of dataclasses, dicts or tuples)."""
+    if obj is None:
+        return []
+    if hasattr(obj, "to_dict") and hasattr(obj, "columns"):
+        return list(obj.to_dict(orient="records"))
+    out: list[dict[str, Any]] = []
+    for r in obj:
+        if isinstance(r, Mapping):
+            out.append(dict(r))
+        elif dataclasses.is_dataclass(r) and not isinstance(r, type):
+            out.append({f.name: getattr(r, f.name) for f in dataclasses.fields(r)})
+        elif isinstance(r, tuple) and not hasattr(r, "_fields"):
+            out.append(dict(zip(fields, r, strict=False)))
+        else:
+            out.append({k: getattr(r, k) for k in fields if hasattr(r, k)})
+    return out
+
+
+def sideband_label(harmonic: int, offset_order: int, shaft: str) -> str:
+    """``h1+1p``: harmonic 1, first upper sideband of the pinion shaft rate."""
+    sign = "+" if offset_order > 0 else "-"
+    return f"h{harmonic}{sign}{abs(offset_order)}{str(shaft)[:1]}"
+
+
+def channel_dof(channel: str) -> str | None:
+    """The model DOF under a sensor channel (``pinion_x`` -> ``x_p``), or None."""
+    m = re.fullmatch(r"(pinion|gear)_([xy])", channel)
+    if not m:
+        return None
+    return f"{m.group(2)}_{m.group(1)[0]}"
+
+
+def model_line_amplitudes(
+    response: Response, signal: FloatArray, n_harmonics: int = 5, n_periods: int = 20
+) -> tuple[FloatArray, FloatArray]:
+    """Peak amplitudes of the mesh harmonics 1..n of ``signal`` (a row of ``response``).
+
+    Uses the last ``n_periods`` whole mesh periods with a rectangular window, so harmonic n sits
+    exactly on bin ``n * n_periods`` when the step divides the period (otherwise the nearest
+    bin). Returns (frequencies Hz, peak amplitudes).
+    """
+    f_m = response.mesh_frequency_hz
+    dt = response.dt_s
+    n_per = round(n_periods / (f_m * dt))
+    n_per = min(n_per, response.n_samples)
+    x = np.asarray(signal[-n_per:], dtype=np.float64)
+    spec = np.fft.rfft(x - x.mean()) * (2.0 / n_per)
+    freqs = np.fft.rfftfreq(n_per, dt)
+    harm = np.arange(1, n_harmonics + 1)
+    want = harm * f_m
+    keep = want < freqs[-1]
+    bins = np.rint(want[keep] / (freqs[1] - freqs[0])).astype(int)
+    return want[keep], np.abs(spec[bins])
+
+
+class BenchLogger:
+    """Logs one stream (and what was derived from it) to a ``rerun.RecordingStream``.
+
+    Parameters
+    ----------
+    rec : rerun.RecordingStream
+        The recording to log to (its sinks are set by the caller).
+    stream : StreamDescription
+        The stream's rate, channels and absolute start time.
+    metadata : RunMetadata
+        Operating point, gear pair, fault, ... (shown in the event log, used for markers).
+    total_samples : int or None
+        Samples per channel the stream will deliver, when known: decides the envelope
+        decimation factor and the spectrogram averaging. ``None`` logs at full rate.
+    settings : ViewSettings or None
+        Display settings; ``None`` means the defaults.
+    """
+
+    def __init__(
+        self,
+        rec: rr.RecordingStream,
+        stream: StreamDescription,
+        metadata: RunMetadata | None = None,
+        *,
+        total_samples: int | None = None,
+        settings: ViewSettings | None = None,
+    ) -> None:
+        self.rec = rec
+        self.stream = stream
+        self.metadata = metadata or RunMetadata()
+        self.settings = settings or ViewSettings()
+        s = self.settings
+        n_ch = stream.n_channels
+        self.factor = decimation_factor(total_samples, s.max_trace_points)
+        self._dec = {
+            kind: MinMaxDecimator(n_ch, self.factor)
+            for kind in (
+                ("accel", "velocity", "displacement") if s.integrated_traces else ("accel",)
+            )
+        }
+        self._integ = DisplayIntegrator(stream.fs_hz, n_ch, s.band)
+        self._rms = RmsTrend(n_ch, max(1, round(s.rms_interval_s * stream.fs_hz)))
+        frames_total = (total_samples or 0) // s.spectrum_nperseg
+        per_col = max(1, math.ceil(frames_total / s.max_spectrogram_columns))
+        self.spec = SpectrogramAccumulator(
+            stream.fs_hz,
+            n_ch,
+            nperseg=s.spectrum_nperseg,
+            frames_per_column=per_col,
+            max_columns=s.max_spectrogram_columns,
+        )
+        self._pending: dict[str, list[tuple[NDArray[np.int64], FloatArray]]] = {
+            k: [] for k in self._dec
+        }
+        self._pending_n = 0
+        self._rms_pending: list[tuple[int, FloatArray]] = []
+        self._next_sample: int | None = None
+        self._events: list[tuple[int, str, str]] = []  # (time_ns, level, text)
+        self.samples_logged = 0
+        self.points_logged = 0
+        self.blocks_logged = 0
+        self.gaps = 0
+
+    # --- static set-up -----------------------------------------------------------------------
+    def log_setup(self) -> None:
+        """Series names, colours and the run description (static)."""
+        rec = self.rec
+        unit = {"accel": "m/s^2", "velocity": "m/s", "displacement": "m"}
+        for i, ch in enumerate(self.stream.channels):
+            color = [CHANNEL_COLORS[i % len(CHANNEL_COLORS)]]
+            for kind, fn in (
+                ("accel", paths.accel),
+                ("velocity", paths.velocity),
+                ("displacement", paths.displacement),
+            ):
+                if kind in self._dec:
+                    rec.log(
+                        fn(ch.name),
+                        rr.SeriesLines(
+                            colors=color,
+                            names=[f"{ch.name} ({unit[kind]})"],
+                            aggregation_policy="MinMax",
+                        ),
+                        static=True,
+                    )
+            rec.log(
+                paths.velocity_rms(ch.name),
+                rr.SeriesLines(colors=color, names=[f"{ch.name} v_rms (mm/s)"]),
+                static=True,
+            )
+        md = self.metadata
+        op = md.operating_point
+        pair = md.gear_pair
+        text = (
+            f"run {md.run_id or '-'}: {self.stream.n_channels} channels at {self.stream.fs_hz:g} Hz"
+            f", {op.speed_rpm:g} rpm, {op.load_torque_nm:g} N m, {pair.teeth_pinion}/"
+            f"{pair.teeth_gear} teeth, mesh {self.mesh_frequency_hz:.2f} Hz, fault {md.fault}"
+            f", source {md.source}"
+            + (f", seed {md.seed}" if md.seed is not None else "")
+            + (
+                f"; traces as min/max envelopes of {self.factor} samples"
+                if self.factor > 1
+                else "; traces at full rate"
+            )
+        )
+        self.event(self.stream.start_time_ns, "INFO", text)
+
+    @property
+    def mesh_frequency_hz(self) -> float:
+        """Nominal mesh frequency from the metadata (Hz): pinion rate x pinion teeth."""
+        return self.metadata.operating_point.speed_rpm / 60.0 * self.metadata.gear_pair.teeth_pinion
+
+    @property
+    def line_width_hz(self) -> float:
+        """Bar width of detected lines (Hz): 0.8 x the slower shaft rate, so neighbouring
+        sidebands stay apart; model lines are drawn half as wide, inside them."""
+        pair = self.metadata.gear_pair
+        f_gear = self.mesh_frequency_hz / pair.teeth_gear
+        return 0.8 * f_gear
+
+    # --- blocks ------------------------------------------------------------------------------
+    def resync(self) -> None:
+        """The next block follows a deliberate skip (a dropped live view): no gap event."""
+        self._next_sample = None
+        self._integ.reset()
+
+    def push(self, block: Block) -> None:
+        """Add one block (in stream order; a jump in ``first_sample`` is logged as a gap)."""
+        if block.n_channels != self.stream.n_channels:
+            raise UsageError(
+                f"block has {block.n_channels} channels, the stream describes "
+                f"{self.stream.n_channels}"
+            )
+        if self._next_sample is not None and block.first_sample != self._next_sample:
+            self.gaps += 1
+            missing = block.first_sample - self._next_sample
+            self.event(
+                block.start_time_ns,
+                "WARN",
+                f"gap: {missing} samples ({missing / self.stream.fs_hz:.3f} s) missing before "
+                f"sample {block.first_sample}",
+            )
+            self._integ.reset()
+        self._next_sample = block.end_sample
+        a = block.data
+        v, d, vb = self._integ.push(a)
+        for kind, x in (("accel", a), ("velocity", v), ("displacement", d)):
+            if kind in self._dec:
+                idx, val = self._dec[kind].push(x, block.first_sample)
+                if idx.size:
+                    self._pending[kind].append((idx, val))
+        starts, vals = self._rms.push(vb, block.first_sample)
+        self._rms_pending.extend(zip(starts, vals, strict=True))
+        self.spec.push(a, block.first_sample)
+        self._pending_n += block.n_samples
+        self.samples_logged += block.n_samples
+        self.blocks_logged += 1
+        if self._pending_n >= self.settings.batch_samples:
+            self.flush_traces()
+
+    def flush_traces(self, *, final: bool = False) -> None:
+        """Send the accumulated trace points (one ``send_columns`` per entity)."""
+        if final:
+            for kind, dec in self._dec.items():
+                idx, val = dec.flush()
+                if idx.size:
+                    self._pending[kind].append((idx, val))
+        fns = {"accel": paths.accel, "velocity": paths.velocity, "displacement": paths.displacement}
+        for kind, parts in self._pending.items():
+            if not parts:
+                continue
+            idx = np.concatenate([p[0] for p in parts])
+            val = np.concatenate([p[1] for p in parts], axis=1)
+            self._send_scalars([fns[kind](c) for c in self.stream.channel_names], idx, val)
+            if kind == "accel":
+                self.points_logged += int(idx.size)
+            parts.clear()
+        if self._rms_pending:
+            idx = np.array([s for s, _ in self._rms_pending], dtype=np.int64)
+            val = np.stack([v for _, v in self._rms_pending], axis=1) * 1e3  # m/s -> mm/s
+            self._send_scalars([paths.velocity_rms(c) for c in self.stream.channel_names], idx, val)
+            self._rms_pending.clear()
+        self._pending_n = 0
+
+    def _send_scalars(
+        self, entity_paths: Sequence[str], idx: NDArray[np.int64], val: FloatArray
+    ) -> None:
+        times = sample_times_ns(self.stream, idx).astype("datetime64[ns]")
+        indexes = [
+            rr.TimeColumn(paths.TIME, timestamp=times),
+            rr.TimeColumn(paths.SAMPLE, sequence=idx),
+        ]
+        for path, row in zip(entity_paths, val, strict=True):
+            self.rec.send_columns(path, indexes=indexes, columns=rr.Scalars.columns(scalars=row))
+
+    # --- whole-recording products ------------------------------------------------------------
+    def log_spectrogram(self) -> None:
+        """The spectrogram per channel (static tensor, dB re 1 m/s^2, rows high -> low freq)."""
+        if not self.spec.columns:
+            return
+        cols = np.stack(self.spec.columns, axis=-1)  # (n_ch, n_bins, n_cols)
+        db = to_db(cols, floor=1e-4).astype(np.float32)
+        col_s = self.spec.frames_per_column * self.spec.nperseg / self.stream.fs_hz
+        for i, ch in enumerate(self.stream.channel_names):
+            self.rec.log(
+                paths.spectrogram(ch),
+                rr.Tensor(
+                    np.ascontiguousarray(db[i, ::-1, :]),
+                    dim_names=[
+                        f"frequency ({self.stream.fs_hz / 2:g} -> 0 Hz)",
+                        f"time (column = {col_s:.3g} s)",
+                    ],
+                ),
+                static=True,
+            )
+
+    def log_display_spectrum(self) -> None:
+        """The display spectrum (mean of Hann frames) as ``/spectrum/<channel>`` (static)."""
+        avg = self.spec.average()
+        if self.spec.n_frames == 0:
+            return
+        self.log_spectra(self.spec.freqs_hz, avg)
+
+    def log_spectra(self, freqs_hz: FloatArray, amplitude: FloatArray) -> None:
+        width = float(freqs_hz[1] - freqs_hz[0]) if freqs_hz.size > 1 else 1.0
+        for i, ch in enumerate(self.stream.channel_names):
+            self.rec.log(
+                paths.spectrum(ch),
+                rr.BarChart(
+                    np.asarray(amplitude[i], dtype=np.float64),
+                    abscissa=np.asarray(freqs_hz, dtype=np.float64),
+                    widths=[width],
+                    color=SPECTRUM_COLOR,
+                ),
+                static=True,
+            )
+
+    def log_nominal_markers(self, n_harmonics: int = 5) -> None:
+        """Markers at the nominal mesh harmonics n f_m from the metadata (no analysis).
+
+        Each bar is as high as the display spectrum's largest bin within +-2 bins of n f_m
+        (or 0 before any spectrum), and the event log lists them as "nominal".
+        """
+        f_m = self.mesh_frequency_hz
+        freqs = f_m * np.arange(1, n_harmonics + 1)
+        freqs = freqs[freqs < self.stream.fs_hz / 2]
+        avg = self.spec.average()
+        grid = self.spec.freqs_hz
+        df = grid[1] - grid[0]
+        k = np.rint(freqs / df).astype(int)
+        texts = []
+        for i, ch in enumerate(self.stream.channel_names):
+            heights = np.array(
+                [avg[i, max(0, b - 2) : b + 3].max() if self.spec.n_frames else 0.0 for b in k]
+            )
+            self.rec.log(
+                paths.harmonics(ch),
+                rr.BarChart(
+                    heights, abscissa=freqs, widths=[self.line_width_hz], color=HARMONIC_COLOR
+                ),
+                static=True,
+            )
+            texts += [
+                f"{ch} nominal h{n + 1} {f:.2f} Hz {h:.4g} m/s^2"
+                for n, (f, h) in enumerate(zip(freqs, heights, strict=True))
+            ]
+        self._detection_text(texts)
+
+    # --- analysis ----------------------------------------------------------------------------
+    def log_analysis(self, result: Any) -> None:
+        """Spectra, detected harmonics and sidebands, and the metrics of an analysis result.
+
+        ``result`` is a ``processing.analysis.AnalysisResult`` (duck-typed: ``channels`` with
+        ``name``, ``spectrum_freqs_hz``, ``spectrum_amplitude``, ``harmonics``, ``sidebands``,
+        ``mesh_frequency_hz``, ``velocity_rms_mm_s``, ``metrics``).
+        """
+        t0 = self.stream.start_time_ns
+        names = set(self.stream.channel_names)
+        speed = getattr(result, "speed_rpm", math.nan)
+        self.event(t0, "INFO", f"analysis: speed {speed:.2f} rpm")
+        for w in getattr(result, "warnings", ()):
+            self.event(t0, "WARN", f"analysis: {w}")
+        for ch in result.channels:
+            name = ch.name
+            if name not in names:
+                continue
+            freqs = np.asarray(ch.spectrum_freqs_hz, dtype=np.float64)
+            amp = np.asarray(ch.spectrum_amplitude, dtype=np.float64)
+            if freqs.size:
+                width = float(freqs[1] - freqs[0]) if freqs.size > 1 else 1.0
+                self.rec.log(
+                    paths.spectrum(name),
+                    rr.BarChart(amp, abscissa=freqs, widths=[width], color=SPECTRUM_COLOR),
+                    static=True,
+                )
+            bar_w = self.line_width_hz
+            harm = _rows(ch.harmonics, ("order", "frequency_hz", "amplitude"))
+            if harm:
+                self.rec.log(
+                    paths.harmonics(name),
+                    rr.BarChart(
+                        np.array([float(h["amplitude"]) for h in harm]),
+                        abscissa=np.array([float(h["frequency_hz"]) for h in harm]),
+                        widths=[bar_w],
+                        color=HARMONIC_COLOR,
+                    ),
+                    static=True,
+                )
+            sb_all = _rows(
+                ch.sidebands,
+                ("harmonic", "offset_order", "shaft", "frequency_hz", "amplitude", "snr_db"),
+            )
+            # Bars only for sidebands above the noise (``significant``, when the result says).
+            sb = [s for s in sb_all if bool(s.get("significant", True))]
+            if sb:
+                self.rec.log(
+                    paths.sidebands(name),
+                    rr.BarChart(
+                        np.array([float(s["amplitude"]) for s in sb]),
+                        abscissa=np.array([float(s["frequency_hz"]) for s in sb]),
+                        widths=[bar_w],
+                        color=SIDEBAND_COLOR,
+                    ),
+                    static=True,
+                )
+            lines = [f"{name}: mesh {float(ch.mesh_frequency_hz):.2f} Hz"]
+            for h in harm:
+                lines.append(
+                    f"{name} h{int(h['order'])} {float(h['frequency_hz']):.2f} Hz "
+                    f"{float(h['amplitude']):.4g} m/s^2"
+                )
+            for s in sb_all:
+                snr = s.get("snr_db", math.nan)
+                label = sideband_label(int(s["harmonic"]), int(s["offset_order"]), s["shaft"])
+                lines.append(
+                    f"{name} {label}"
+                    f" {float(s['frequency_hz']):.2f} Hz {float(s['amplitude']):.4g} m/s^2"
+                    f" SNR {float(snr):.1f} dB"
+                    + ("" if s.get("significant", True) else " (below noise)")
+                )
+            vrms = getattr(ch, "velocity_rms_mm_s", math.nan)
+            metrics = getattr(ch, "metrics", {}) or {}
+            summary = ", ".join(
+                f"{k} {float(v):.4g}" for k, v in metrics.items() if isinstance(v, int | float)
+            )
+            zone = getattr(ch, "iso_zone", "")
+            lines.append(
+                f"{name}: velocity RMS {float(vrms):.3f} mm/s"
+                + (f" (ISO 20816 zone {zone})" if zone else "")
+                + (f"; {summary}" if summary else "")
+            )
+            self._detection_text(lines)
+
+    def _detection_text(self, lines: Sequence[str]) -> None:
+        if not lines:
+            return
+        n = len(lines)
+        t = np.full(n, self.stream.start_time_ns, dtype=np.int64).astype("datetime64[ns]")
+        self.rec.send_columns(
+            paths.DETECTIONS_LOG,
+            indexes=[
+                rr.TimeColumn(paths.TIME, timestamp=t),
+                rr.TimeColumn(paths.SAMPLE, sequence=np.zeros(n, dtype=np.int64)),
+            ],
+            columns=rr.TextLog.columns(text=list(lines), level=["INFO"] * n),
+        )
+
+    # --- models ------------------------------------------------------------------------------
+    def log_model(
+        self,
+        response: Response,
+        *,
+        name: str | None = None,
+        predicted_lines: Mapping[str, tuple[FloatArray, FloatArray]] | None = None,
+        n_harmonics: int = 5,
+    ) -> None:
+        """A model response: DOF displacements, mesh force and predicted spectral lines.
+
+        Model time ``t_s`` is placed on the ``time`` timeline from the recording's start.
+        ``predicted_lines`` maps channel -> (frequencies Hz, peak amplitudes m/s^2) at the
+        sensors (the housing transfer); without it the gear-centre acceleration of the DOF under
+        each sensor (``pinion_x`` -> ``x_p``) is shown, and the event log says so.
+        """
+        model = name or response.model
+        color = [MODEL_COLORS.get(model, (128, 128, 128))]
+        t = (self.stream.start_time_ns + np.rint(response.t_s * 1e9).astype(np.int64)).astype(
+            "datetime64[ns]"
+        )
+        idx = [rr.TimeColumn(paths.TIME, timestamp=t)]
+        for i, dof in enumerate(DOF_NAMES):
+            p = paths.model_displacement(model, dof)
+            unit = "rad" if dof.startswith("theta") else "m"
+            self.rec.log(
+                p, rr.SeriesLines(colors=color, names=[f"{model} {dof} ({unit})"]), static=True
+            )
+            self.rec.send_columns(
+                p, indexes=idx, columns=rr.Scalars.columns(scalars=response.displacement[i])
+            )
+        p = paths.model_mesh_force(model)
+        self.rec.log(
+            p, rr.SeriesLines(colors=color, names=[f"{model} mesh force (N)"]), static=True
+        )
+        self.rec.send_columns(
+            p, indexes=idx, columns=rr.Scalars.columns(scalars=response.mesh_force_n)
+        )
+        lines = predicted_lines
+        what = "at the sensors"
+        if lines is None:
+            what = "gear-centre acceleration (no housing transfer)"
+            lines = {}
+            for ch in self.stream.channel_names:
+                ch_dof = channel_dof(ch)
+                if ch_dof is not None:
+                    row = response.acceleration[DOF_NAMES.index(ch_dof)]
+                    lines[ch] = model_line_amplitudes(response, row, n_harmonics)
+        for ch, (freqs, amp) in lines.items():
+            if ch not in self.stream.channel_names or len(freqs) == 0:
+                continue
+            self.rec.log(
+                paths.model_spectrum(model, ch),
+                rr.BarChart(
+                    np.asarray(amp, dtype=np.float64),
+                    abscissa=np.asarray(freqs, dtype=np.float64),
+                    widths=[0.5 * self.line_width_hz],
+                    color=color[0],
+                ),
+                static=True,
+            )
+        flags = (" CONTACT LOSS" if response.contact_loss else "") + (
+            " UNSTABLE" if response.unstable else ""
+        )
+        self._detection_text(
+            [
+                f"model {model}: mesh {response.mesh_frequency_hz:.2f} Hz, predicted lines {what}"
+                + flags
+            ]
+            + [
+                f"model {model} {ch} h{k + 1} {float(f):.2f} Hz {float(a):.4g} m/s^2"
+                for ch, (fr, am) in lines.items()
+                for k, (f, a) in enumerate(zip(fr, am, strict=True))
+            ]
+        )
+
+    # --- events ------------------------------------------------------------------------------
+    def event(self, time_ns: int, level: str, text: str) -> None:
+        """Queue a text event for ``/events`` (sent by :meth:`flush_events`)."""
+        self._events.append((int(time_ns), level, text))
+
+    def log_events(self, events: Iterable[Any]) -> None:
+        """Queue recording events: objects or dicts with ``time_ns``, ``kind``, ``message``."""
+        for ev in events:
+            get = ev.get if isinstance(ev, Mapping) else (lambda k, e=ev: getattr(e, k, None))
+            time_ns = get("time_ns")
+            if time_ns is None:
+                time_ns = self.stream.start_time_ns
+            kind = str(get("kind") or "event")
+            message = str(get("message") or "")
+            level = "WARN" if kind in ("clipping", "overload", "gap", "drop") else "INFO"
+            self.event(int(time_ns), level, f"{kind}: {message}")
+
+    def flush_events(self) -> None:
+        if not self._events:
+            return
+        ev = sorted(self._events, key=lambda e: e[0])
+        t = np.array([e[0] for e in ev], dtype=np.int64)
+        seq = np.array([max(0, self.stream.sample_index_at(int(x))) for x in t], dtype=np.int64)
+        self.rec.send_columns(
+            paths.EVENTS,
+            indexes=[
+                rr.TimeColumn(paths.TIME, timestamp=t.astype("datetime64[ns]")),
+                rr.TimeColumn(paths.SAMPLE, sequence=seq),
+            ],
+            columns=rr.TextLog.columns(text=[e[2] for e in ev], level=[e[1] for e in ev]),
+        )
+        self._events.clear()
+
+    def finish(self, *, display_spectrum: bool = True, spectrogram: bool = True) -> None:
+        """Flush traces, the spectrogram, the display spectrum (unless an analysis provides one)
+        and the events."""
+        self.flush_traces(final=True)
+        if spectrogram:
+            self.log_spectrogram()
+        if display_spectrum:
+            self.log_display_spectrum()
+        self.flush_events()

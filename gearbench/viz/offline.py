@@ -1,0 +1,258 @@
+"""Offline view: a recording (or any source) with its analysis and model overlays.
+
+One pass over the blocks does everything: the traces are logged, the display spectrum and
+spectrogram accumulate, and, when asked, the analysis (``processing.analysis.analyze``) consumes
+the same blocks, so memory stays bounded however long the recording is.
+"""
+
+from __future__ import annotations
+
+import time
+import uuid
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+from numpy.typing import NDArray
+
+from acquisition.source import Source
+from gearbench.viz.blueprint import default_blueprint
+from gearbench.viz.logger import BenchLogger, ViewSettings
+from gearbench.viz.viewer import Sinks, WebViewer, close_recording, open_recording
+from models.response import Response
+
+APPLICATION_ID = "gearbench"
+
+
+@dataclass(frozen=True)
+class ViewSummary:
+    """What was logged (the ``gearbench view --json`` output).
+
+    Attributes
+    ----------
+    recording : str
+        The recording path (or ``"<source>"``).
+    rrd : str or None
+        The saved ``.rrd`` path.
+    recording_id : str
+        Rerun recording id.
+    channels : tuple of str
+    fs_hz : float
+    samples : int
+        Samples per channel logged.
+    duration_s : float
+    decimation : int
+        Samples per min/max bin (1 = full rate).
+    trace_points : int
+        Points per channel of each trace.
+    analysis : bool
+        Whether an analysis result was logged.
+    models : tuple of str
+        Model overlays logged.
+    elapsed_s : float
+        Wall time of the logging (s).
+    web_url, grpc_url : str or None
+        Where the served viewer is.
+    """
+
+    recording: str
+    rrd: str | None
+    recording_id: str
+    channels: tuple[str, ...]
+    fs_hz: float
+    samples: int
+    duration_s: float
+    decimation: int
+    trace_points: int
+    analysis: bool
+    models: tuple[str, ...]
+    elapsed_s: float
+    web_url: str | None = None
+    grpc_url: str | None = None
+    warnings: tuple[str, ...] = field(default_factory=tuple)
+
+
+def _tap(source: Source, logger: BenchLogger) -> Iterator[NDArray[np.float32]]:
+    for block in source.blocks():
+        logger.push(block)
+        yield block.data
+
+
+def log_source(
+    source: Source,
+    rec: rr.RecordingStream,
+    *,
+    total_samples: int | None = None,
+    analysis: Any | None = None,
+    compute_analysis: bool = False,
+    analysis_settings: Any | None = None,
+    models: Sequence[Response] = (),
+    model_lines: Mapping[str, Mapping[str, tuple[Any, Any]]] | None = None,
+    events: Sequence[Any] = (),
+    settings: ViewSettings | None = None,
+) -> tuple[BenchLogger, Any | None]:
+    """Log every block of ``source`` and what belongs with it to ``rec``.
+
+    Parameters
+    ----------
+    source : Source
+        Opened or not; it is entered here.
+    rec : rerun.RecordingStream
+        The recording to log to.
+    total_samples : int or None
+        Samples per channel, when known (decides envelope decimation).
+    analysis : AnalysisResult or None
+        A precomputed analysis to show (spectra, detections, metrics).
+    compute_analysis : bool
+        Run ``processing.analysis.analyze`` on the same pass when ``analysis`` is None.
+    analysis_settings : AnalysisSettings or None
+        Passed to ``analyze``.
+    models : sequence of Response
+        Model responses to overlay (``/model/<model>/...``).
+    model_lines : mapping or None
+        ``{model: {channel: (freqs_hz, amplitudes)}}`` predicted at the sensors.
+    events : sequence
+        Extra events (objects or dicts with ``time_ns``, ``kind``, ``message``).
+    settings : ViewSettings or None
+
+    Returns
+    -------
+    (BenchLogger, AnalysisResult or None)
+    """
+    with source as src:
+        stream, md = src.stream, src.metadata
+        logger = BenchLogger(rec, stream, md, total_samples=total_samples, settings=settings)
+        logger.log_setup()
+        result = analysis
+        if result is None and compute_analysis:
+            from processing.analysis import analyze
+
+            result = analyze(
+                _tap(src, logger),
+                fs_hz=stream.fs_hz,
+                channel_names=stream.channel_names,
+                teeth_pinion=md.gear_pair.teeth_pinion,
+                teeth_gear=md.gear_pair.teeth_gear,
+                nominal_rpm=md.operating_point.speed_rpm,
+                settings=analysis_settings,
+            )
+        else:
+            for _ in _tap(src, logger):
+                pass
+        logger.log_events(getattr(src, "events", ()) or ())
+    logger.log_events(events)
+    logger.finish(display_spectrum=result is None)
+    if result is not None:
+        logger.log_analysis(result)
+    else:
+        logger.log_nominal_markers()
+    for resp in models:
+        lines = (model_lines or {}).get(resp.model)
+        logger.log_model(resp, predicted_lines=lines)
+    logger.flush_events()
+    return logger, result
+
+
+def log_recording(
+    path: str | Path,
+    *,
+    save: Path | None = None,
+    analysis: Any | None = None,
+    compute_analysis: bool = False,
+    models: Sequence[Response] = (),
+    model_lines: Mapping[str, Mapping[str, tuple[Any, Any]]] | None = None,
+    connect: str | None = None,
+    viewer: WebViewer | None = None,
+    spawn: bool = False,
+    settings: ViewSettings | None = None,
+    recording_id: str | None = None,
+) -> ViewSummary:
+    """Open an MCAP recording in Rerun with its analysis and model overlays.
+
+    Parameters
+    ----------
+    path : path
+        The recording (``acquisition.replay.ReplaySource`` reads it, streaming).
+    save : Path or None
+        Write an ``.rrd`` file.
+    analysis : AnalysisResult or None
+        Precomputed analysis; with ``compute_analysis`` it is computed on the same pass.
+    models : sequence of Response
+        Model overlays.
+    model_lines : mapping or None
+        Predicted sensor lines per model and channel (see :func:`log_source`).
+    connect : str or None
+        Stream to a running viewer (``rerun+http://HOST:PORT/proxy``).
+    viewer : WebViewer or None
+        A started web viewer (served on 127.0.0.1) to stream to.
+    spawn : bool
+        Start the native viewer (needs a display).
+    settings : ViewSettings or None
+    recording_id : str or None
+        Rerun recording id; default: the run id of the recording, else a new UUID.
+    """
+    from acquisition.replay import ReplaySource, inspect
+
+    t0 = time.perf_counter()
+    p = Path(path)
+    info = inspect(p)
+    total = _total_samples(info)
+    source = ReplaySource(p)
+    md = source.metadata
+    rid = recording_id or md.run_id or str(uuid.uuid4())
+    sinks = Sinks(save=save, connect=connect, serve=viewer is not None, spawn=spawn)
+    rec = open_recording(
+        APPLICATION_ID,
+        rid,
+        sinks,
+        default_blueprint(source.stream.channel_names),
+        viewer=viewer,
+    )
+    try:
+        rec.send_recording_name(p.stem)
+        rec.send_recording_start_time_nanos(source.stream.start_time_ns)
+        logger, result = log_source(
+            source,
+            rec,
+            total_samples=total,
+            analysis=analysis,
+            compute_analysis=compute_analysis,
+            models=models,
+            model_lines=model_lines,
+            settings=settings,
+        )
+    finally:
+        close_recording(rec)
+    return ViewSummary(
+        recording=str(p),
+        rrd=None if save is None else str(save),
+        recording_id=rid,
+        channels=logger.stream.channel_names,
+        fs_hz=logger.stream.fs_hz,
+        samples=logger.samples_logged,
+        duration_s=logger.samples_logged / logger.stream.fs_hz,
+        decimation=logger.factor,
+        trace_points=logger.points_logged,
+        analysis=result is not None,
+        models=tuple(r.model for r in models),
+        elapsed_s=time.perf_counter() - t0,
+        web_url=None if viewer is None else viewer.web_url,
+        grpc_url=None if viewer is None else viewer.grpc_url,
+        warnings=tuple(getattr(result, "warnings", ()) or ()),
+    )
+
+
+def _total_samples(info: Any) -> int | None:
+    """Samples per channel from a ``RecordingInfo`` (duck-typed)."""
+    for name in ("n_samples", "samples", "total_samples", "samples_per_channel"):
+        v = getattr(info, name, None)
+        if isinstance(v, int | np.integer):
+            return int(v)
+    dur = getattr(info, "duration_s", None)
+    fs = getattr(info, "fs_hz", None) or getattr(getattr(info, "stream", None), "fs_hz", None)
+    if dur is not None and fs:
+        return round(float(dur) * float(fs))
+    return None
