@@ -284,8 +284,9 @@ def hertz_stiffness(pair: GearPair, radius: str = "pitch_radii") -> float:
 ) = range(41)
 
 # state: x_p y_p th_p x_g y_g th_g, their rates, W_in W_load D_damp D_fric, then the time
-# integrals of F_p, F_t, F_r, F_total (exact time means, free of output-sampling aliasing)
-N_STATE = 20
+# integrals of F_p, F_t, F_r, F_total (exact time means, free of output-sampling aliasing),
+# and of sum |F_f,i| and sum F_i (the load-weighted mean friction coefficient)
+N_STATE = 22
 # per-evaluation summary: F_drive_sum, F_back_sum, F_t, F_r, n_loaded, T_drive, n_back_loaded
 N_SUM = 7
 
@@ -415,6 +416,7 @@ def _eval(
     n_back = 0
     d_damp = 0.0
     d_fric = 0.0
+    f_abs = 0.0
     for r in range(pair_f.shape[0]):
         pair_f[r] = 0.0
     delta = z[1] + rbp * z[2] - z[4] - rbg * z[5]
@@ -442,6 +444,7 @@ def _eval(
         mu = _mu(v_rel, p[P_MUS], p[P_MUD], p[P_VS], p[P_VD])
         ff = mu * fn  # friction on the gear along +x
         d_fric += ff * v_rel
+        f_abs += abs(ff)
         gx += ff
         gy += fn
         tau_p += -fn * rbp + ff * xp
@@ -490,6 +493,7 @@ def _eval(
             mu = _mu(v_rel, p[P_MUS], p[P_MUD], p[P_VS], p[P_VD])
             ff = mu * fn
             d_fric += ff * v_rel
+            f_abs += abs(ff)
             fx = fn * nbx + ff * c2
             fy = fn * nby + ff * s2
             gx += fx
@@ -536,6 +540,8 @@ def _eval(
     dz[17] = ft
     dz[18] = fr
     dz[19] = math.sqrt(ft * ft + fr * fr)
+    dz[20] = f_abs
+    dz[21] = f_drive + f_back
     summ[0] = f_drive
     summ[1] = f_back
     summ[2] = ft
@@ -968,6 +974,12 @@ def simulate_contact(
         "min_drive_force_n": float(stats[5]),
         "input_torque_mean_nm": t_in,
         "efficiency": w_out / w_in if w_in > 0 else math.nan,
+        # load-weighted mean |mu| over the steady window: sum |F_f,i| dt / sum F_i dt
+        "mean_friction_coefficient": (
+            float((states[20, -1] - states[20, k0]) / (states[21, -1] - states[21, k0]))
+            if states[21, -1] > states[21, k0]
+            else math.nan
+        ),
         "steady_window_s": (float(t[k0]), float(t[-1])),
         # cumulative, at the output times (J): E(t) - E(0) = input + load - damping - friction
         # + window, E the kinetic, support-spring and pair elastic energy
