@@ -54,10 +54,10 @@ FrictionMode = Literal["pairs", "single"]
 
 # Seed-bench support stiffnesses, fitted to seed Table 2 by ``models.calibration.calibrate``
 # (see docs/model.md, "Calibration"); tests/test_lumped_modes.py reproduces them.
-SEED_K_PX = 4.9018e7
-SEED_K_PY = 2.1123e7
-SEED_K_GX = 6.1611e7
-SEED_K_GY = 4.2213e7
+SEED_K_PX = 4.8992e7
+SEED_K_PY = 2.1130e7
+SEED_K_GX = 6.1610e7
+SEED_K_GY = 4.2225e7
 
 
 @dataclass(frozen=True)
@@ -226,19 +226,8 @@ class LumpedSystem:
         n_grid = max(4096, 1 << math.ceil(math.log2(8 * k_max + 8)))
         g = self._grid
         if g.get("n") != n_grid:
-            phases = (np.arange(n_grid) + 0.5) / n_grid
-            kw, cw, pairs = sample_mesh(phases, self.kernel)
-            shift = np.exp(-1j * np.pi * np.fft.fftfreq(n_grid, 1.0 / n_grid) / n_grid)
             g.clear()
-            g.update(
-                n=n_grid,
-                phases=phases,
-                kw=kw,
-                cw=cw,
-                pairs=pairs,
-                W=np.fft.fft(kw, axis=0) * shift[:, None] / n_grid,
-                C=np.fft.fft(cw, axis=0) * shift[:, None] / n_grid,
-            )
+            g.update(_kernel_grid(self.kernel, n_grid))
         idx = np.arange(-k_max, k_max + 1) % n_grid
         return g["W"][idx], g["C"][idx]
 
@@ -252,6 +241,37 @@ class LumpedSystem:
         """K_s + <kw> d^T: the stiffness matrix averaged over one mesh period (6, 6)."""
         w0, _ = self.fourier(0)
         return np.diag(self.stiffness) + np.outer(w0[0].real, D_VEC)
+
+
+_GRID_CACHE: dict[tuple[bytes, int], dict[str, Any]] = {}
+_GRID_CACHE_SIZE = 64
+
+
+def _kernel_grid(kernel: FloatArray, n_grid: int) -> dict[str, Any]:
+    """Kernel sampled at n_grid cell midpoints and its FFT (memoised: pure in its inputs)."""
+    key = (kernel.tobytes(), n_grid)
+    hit = _GRID_CACHE.get(key)
+    if hit is not None:
+        return hit
+    phases = (np.arange(n_grid) + 0.5) / n_grid
+    kw, cw, pairs = sample_mesh(phases, kernel)
+    shift = np.exp(-1j * np.pi * np.fft.fftfreq(n_grid, 1.0 / n_grid) / n_grid)
+    g = {
+        "n": n_grid,
+        "phases": phases,
+        "kw": kw,
+        "cw": cw,
+        "pairs": pairs,
+        "W": np.fft.fft(kw, axis=0) * shift[:, None] / n_grid,
+        "C": np.fft.fft(cw, axis=0) * shift[:, None] / n_grid,
+    }
+    for a in g.values():
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
+    if len(_GRID_CACHE) >= _GRID_CACHE_SIZE:
+        _GRID_CACHE.pop(next(iter(_GRID_CACHE)))
+    _GRID_CACHE[key] = g
+    return g
 
 
 def assemble(pair: GearPair, params: LumpedParams | None = None) -> LumpedSystem:
@@ -684,3 +704,546 @@ def floquet_multipliers(sys_: LumpedSystem, f_m: float) -> ComplexArray:
 def floquet_multiplier(sys_: LumpedSystem, f_m: float) -> float:
     """Largest |Floquet multiplier| of the elastic motion (> 1: parametrically unstable)."""
     return float(np.max(np.abs(floquet_multipliers(sys_, f_m))))
+
+
+# --------------------------------------------------------------------------------------------
+# Time response: compiled fixed-step RK4
+# --------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _accel(
+    q: FloatArray,
+    v: FloatArray,
+    kw: FloatArray,
+    cw: FloatArray,
+    minv: FloatArray,
+    ks: FloatArray,
+    cs: FloatArray,
+    p: FloatArray,
+    out: FloatArray,
+) -> None:
+    dl = q[1] + q[2] - q[4] - q[5]
+    dd = v[1] + v[2] - v[4] - v[5]
+    for j in range(6):
+        out[j] = minv[j] * (p[j] - cs[j] * v[j] - ks[j] * q[j] - kw[j] * dl - cw[j] * dd)
+
+
+@njit(cache=True)
+def _rk4_substep(
+    q: FloatArray,
+    v: FloatArray,
+    h: float,
+    kwa: FloatArray,
+    cwa: FloatArray,
+    kwm: FloatArray,
+    cwm: FloatArray,
+    kwb: FloatArray,
+    cwb: FloatArray,
+    minv: FloatArray,
+    ks: FloatArray,
+    cs: FloatArray,
+    p: FloatArray,
+    a1: FloatArray,
+    a2: FloatArray,
+    a3: FloatArray,
+    a4: FloatArray,
+    qt: FloatArray,
+    vt: FloatArray,
+    v2: FloatArray,
+    v3: FloatArray,
+) -> None:
+    """One classical RK4 step of length h in place, kernels at start, middle and end given."""
+    _accel(q, v, kwa, cwa, minv, ks, cs, p, a1)
+    for j in range(6):
+        qt[j] = q[j] + 0.5 * h * v[j]
+        vt[j] = v[j] + 0.5 * h * a1[j]
+        v2[j] = vt[j]
+    _accel(qt, vt, kwm, cwm, minv, ks, cs, p, a2)
+    for j in range(6):
+        qt[j] = q[j] + 0.5 * h * v2[j]
+        vt[j] = v[j] + 0.5 * h * a2[j]
+        v3[j] = vt[j]
+    _accel(qt, vt, kwm, cwm, minv, ks, cs, p, a3)
+    for j in range(6):
+        qt[j] = q[j] + h * v3[j]
+        vt[j] = v[j] + h * a3[j]
+    _accel(qt, vt, kwb, cwb, minv, ks, cs, p, a4)
+    for j in range(6):
+        q[j] += (h / 6.0) * (v[j] + 2.0 * v2[j] + 2.0 * v3[j] + vt[j])
+        v[j] += (h / 6.0) * (a1[j] + 2.0 * a2[j] + 2.0 * a3[j] + a4[j])
+
+
+_EDGE = 1e-9  # one-sided evaluation offset at a kernel discontinuity (mesh cycles)
+
+
+@njit(cache=True)
+def _next_jump(phase0: float, phase1: float, jumps: FloatArray) -> float:
+    """The first discontinuity phase strictly inside (phase0, phase1), or -1."""
+    best = -1.0
+    for i in range(jumps.shape[0]):
+        c = math.floor(phase0 - jumps[i]) + 1.0 + jumps[i]
+        if c <= phase0 + _EDGE:
+            c += 1.0
+        if c < phase1 - _EDGE and (best < 0.0 or c < best):
+            best = c
+    return best
+
+
+@njit(cache=True)
+def _rk4_run(
+    par: FloatArray,
+    mass: FloatArray,
+    ks: FloatArray,
+    cs: FloatArray,
+    p: FloatArray,
+    f_m: float,
+    dt: float,
+    n_sub: int,
+    n_out: int,
+    q0: FloatArray,
+    v0: FloatArray,
+    jumps: FloatArray,
+) -> tuple[
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    NDArray[np.int64],
+    FloatArray,
+    FloatArray,
+]:
+    """RK4 with step ``dt``; every ``n_sub`` steps one output sample (``n_out`` in all).
+
+    A step that contains a discontinuity of the mesh kernel (pair entry/exit, pitch-point
+    crossing; phases ``jumps``) is split there and each side uses one-sided kernel values,
+    which keeps the fourth order of the scheme for the piecewise-smooth coefficients.
+
+    Returns q, v, a (n_out, 6), F_p, F_f (n_out,), pairs (n_out,) and, at every internal step,
+    the mass-weighted rigid rotation z and its rate (for removing the rigid drift).
+    """
+    minv = 1.0 / mass
+    n_steps = n_sub * (n_out - 1)
+    oq = np.empty((n_out, 6))
+    ov = np.empty((n_out, 6))
+    oa = np.empty((n_out, 6))
+    ofp = np.empty(n_out)
+    off = np.empty(n_out)
+    opairs = np.empty(n_out, dtype=np.int64)
+    zf = np.empty(n_steps + 1)
+    zdf = np.empty(n_steps + 1)
+    jw = mass[2] + mass[5]
+    q = q0.copy()
+    v = v0.copy()
+    kwa = np.zeros(6)
+    cwa = np.zeros(6)
+    kwm = np.zeros(6)
+    cwm = np.zeros(6)
+    kwb = np.zeros(6)
+    cwb = np.zeros(6)
+    a1, a2, a3, a4 = np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6)
+    qt, vt, v2, v3 = np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6)
+    acc = np.zeros(6)
+    n_act = mesh_coefficients(_EDGE, par, kwa, cwa)
+    k = 0
+    for step in range(n_steps + 1):
+        if step > 0:
+            t0 = (step - 1) * dt
+            t1 = step * dt
+            ta = t0
+            while True:
+                pj = _next_jump(f_m * ta, f_m * t1, jumps)
+                if pj < 0.0:
+                    break
+                tb = pj / f_m
+                mesh_coefficients(0.5 * f_m * (ta + tb), par, kwm, cwm)
+                mesh_coefficients(pj - _EDGE, par, kwb, cwb)
+                _rk4_substep(
+                    q,
+                    v,
+                    tb - ta,
+                    kwa,
+                    cwa,
+                    kwm,
+                    cwm,
+                    kwb,
+                    cwb,
+                    minv,
+                    ks,
+                    cs,
+                    p,
+                    a1,
+                    a2,
+                    a3,
+                    a4,
+                    qt,
+                    vt,
+                    v2,
+                    v3,
+                )
+                mesh_coefficients(pj + _EDGE, par, kwa, cwa)
+                ta = tb
+            mesh_coefficients(0.5 * f_m * (ta + t1), par, kwm, cwm)
+            n_act = mesh_coefficients(f_m * t1, par, kwb, cwb)
+            _rk4_substep(
+                q,
+                v,
+                t1 - ta,
+                kwa,
+                cwa,
+                kwm,
+                cwm,
+                kwb,
+                cwb,
+                minv,
+                ks,
+                cs,
+                p,
+                a1,
+                a2,
+                a3,
+                a4,
+                qt,
+                vt,
+                v2,
+                v3,
+            )
+            for j in range(6):
+                kwa[j] = kwb[j]
+                cwa[j] = cwb[j]
+        zf[step] = (mass[2] * q[2] + mass[5] * q[5]) / jw
+        zdf[step] = (mass[2] * v[2] + mass[5] * v[5]) / jw
+        if step % n_sub == 0:
+            _accel(q, v, kwa, cwa, minv, ks, cs, p, acc)
+            for j in range(6):
+                oq[k, j] = q[j]
+                ov[k, j] = v[j]
+                oa[k, j] = acc[j]
+            dl = q[1] + q[2] - q[4] - q[5]
+            dd = v[1] + v[2] - v[4] - v[5]
+            ofp[k] = kwa[1] * dl + cwa[1] * dd
+            off[k] = kwa[0] * dl + cwa[0] * dd
+            opairs[k] = n_act
+            k += 1
+    return oq, ov, oa, ofp, off, opairs, zf, zdf
+
+
+def kernel_discontinuities(sys_: LumpedSystem) -> FloatArray:
+    """Mesh phases (cycles, in [0, 1)) where the kernel jumps: pair entry and exit, the
+    pitch-point crossing and, for the single-contact friction mode, the contact wrap."""
+    pair = sys_.pair
+    eps = pair.contact_ratio
+    sc = 0.5 * (pair.path_start_m + pair.path_end_m)
+    ph = [0.5 - eps / 2.0, 0.5 + eps / 2.0, 0.5 + (pair.pitch_point_m - sc) / pair.base_pitch_m]
+    if sys_.params.friction_mode == "single":
+        ph.append(0.0)
+    return np.unique(np.mod(np.array(ph), 1.0))
+
+
+def _moving_mean_last_period(
+    t_out: FloatArray, t_fine: FloatArray, y_fine: FloatArray, period: float
+) -> FloatArray:
+    """(1/T) * integral of y over [t - T, t] (over [0, t] while t < T), at the times t_out."""
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (y_fine[1:] + y_fine[:-1]) * np.diff(t_fine))])
+    hi = np.interp(t_out, t_fine, cum)
+    lo_t = np.maximum(t_out - period, 0.0)
+    lo = np.interp(lo_t, t_fine, cum)
+    width = t_out - lo_t
+    out = np.interp(t_out, t_fine, y_fine)
+    m = width > 0
+    out[m] = (hi[m] - lo[m]) / width[m]
+    return out
+
+
+def _window_slope(
+    t_out: FloatArray, t_fine: FloatArray, y_fine: FloatArray, period: float
+) -> FloatArray:
+    """(y(t) - y(t - T)) / T (from 0 while t < T): the period mean of dy/dt."""
+    lo_t = np.maximum(t_out - period, 0.0)
+    width = t_out - lo_t
+    out = np.zeros_like(t_out)
+    m = width > 0
+    out[m] = (np.interp(t_out[m], t_fine, y_fine) - np.interp(lo_t[m], t_fine, y_fine)) / width[m]
+    return out
+
+
+def simulate(
+    pair: GearPair,
+    op: OperatingPoint,
+    params: LumpedParams | None = None,
+    *,
+    duration_s: float = 1.0,
+    out_step_s: float = 1e-4,
+    steps_per_period: int = 64,
+) -> Response:
+    """Time response of the lumped model by compiled fixed-step RK4.
+
+    The run starts at rest in the mean deflected state (the harmonic-balance mean) with the
+    balanced input torque T_p and the load torque T_g applied. The internal step is
+    ``out_step_s / n`` with the smallest n that makes it <= 1/(f_m steps_per_period) and
+    <= 0.5/omega_max (omega_max: highest natural frequency); outputs are every ``out_step_s``.
+
+    Angles are the vibratory part: when the rigid rotation is free (k_t = 0) the one-period
+    moving mean of the mass-weighted rotation z = (J_p u_p + J_g u_g)/(J_p + J_g), i.e. the
+    rigid drift, is removed from both angles (and its rate and acceleration from theirs).
+
+    Parameters
+    ----------
+    pair, op, params
+        As for :func:`steady_state`.
+    duration_s : float
+        Simulated time (s), > 0; the response has round(duration_s / out_step_s) samples.
+    out_step_s : float
+        Output sample interval (s), > 0.
+    steps_per_period : int
+        Minimum RK4 steps per mesh period (>= 8).
+
+    Returns
+    -------
+    models.response.Response
+        With ``info`` = integrator, dt_s, n_steps, input_torque_nm; ``contact_loss`` where
+        F_p <= 0 anywhere, ``unstable`` from the Floquet multipliers.
+    """
+    _check_op(op)
+    require(math.isfinite(duration_s) and duration_s > 0, "duration_s", duration_s, "> 0 (seconds)")
+    require(
+        math.isfinite(out_step_s) and 0 < out_step_s <= duration_s / 2,
+        "out_step_s",
+        out_step_s,
+        f"in (0, duration_s/2 = {duration_s / 2:g}] (seconds)",
+    )
+    require(
+        isinstance(steps_per_period, int) and steps_per_period >= 8,
+        "steps_per_period",
+        steps_per_period,
+        "an integer >= 8",
+    )
+    n_out = round(duration_s / out_step_s)
+    require(n_out <= 50_000_000, "duration_s / out_step_s", n_out, "<= 5e7 output samples")
+    sys_ = assemble(pair, params)
+    ss = _steady_state(sys_, op, 32, True)
+    f_m = ss.mesh_frequency_hz
+    omega_max = max_natural_frequency_rad_s(sys_)
+    dt_max = min(1.0 / (f_m * steps_per_period), 0.5 / omega_max)
+    n_sub = max(1, math.ceil(out_step_s / dt_max * (1.0 - 1e-12)))
+    dt = out_step_s / n_sub
+    rbp, rbg = sys_.base_radii_m
+    p_vec = np.array([0.0, 0.0, ss.input_torque_nm / rbp, 0.0, 0.0, -op.load_torque_nm / rbg])
+    r = np.array([1.0, 1.0, rbp, 1.0, 1.0, rbg])
+    q0 = ss.harmonics[:, 0].real * r
+    q, v, a, fp, ff, pairs, zf, zdf = _rk4_run(
+        sys_.kernel,
+        sys_.mass,
+        sys_.stiffness,
+        sys_.damping,
+        p_vec,
+        f_m,
+        dt,
+        n_sub,
+        n_out,
+        q0,
+        np.zeros(6),
+        kernel_discontinuities(sys_),
+    )
+    t: FloatArray = np.arange(n_out, dtype=np.float64) * out_step_s
+    q, v, a = q.T.copy(), v.T.copy(), a.T.copy()
+    delta = D_VEC @ q
+    if sys_.rigid_mode_free:
+        t_fine: FloatArray = np.arange(zf.shape[0], dtype=np.float64) * dt
+        period = 1.0 / f_m
+        z_mean = _moving_mean_last_period(t, t_fine, zf, period)
+        zd_mean = _window_slope(t, t_fine, zf, period)
+        zdd_mean = _window_slope(t, t_fine, zdf, period)
+        for j in (2, 5):
+            q[j] -= z_mean
+            v[j] -= zd_mean
+            a[j] -= zdd_mean
+    disp, vel, acc = q / r[:, None], v / r[:, None], a / r[:, None]
+    alpha = pair.pressure_angle_rad
+    ft = fp * math.cos(alpha) + ff * math.sin(alpha)
+    fr = fp * math.sin(alpha) - ff * math.cos(alpha)
+    return Response(
+        model="lumped",
+        t_s=t,
+        displacement=disp,
+        velocity=vel,
+        acceleration=acc,
+        mesh_force_n=fp,
+        tangential_force_n=ft,
+        radial_force_n=fr,
+        total_force_n=np.hypot(ft, fr),
+        transmission_error_m=delta,
+        pairs_in_contact=np.where(fp > 0, pairs, 0).astype(np.int64),
+        speed_rpm=op.speed_rpm,
+        load_torque_nm=op.load_torque_nm,
+        mesh_frequency_hz=f_m,
+        contact_loss=bool(np.min(fp) <= 0.0),
+        unstable=ss.unstable,
+        info={
+            "integrator": "RK4 fixed step (numba)",
+            "dt_s": dt,
+            "n_steps": n_sub * (n_out - 1),
+            "input_torque_nm": ss.input_torque_nm,
+            "floquet_multiplier": ss.floquet_multiplier,
+            "stiffness_model": sys_.params.stiffness_model,
+            "friction_coefficient": sys_.params.friction_coefficient,
+            "friction_mode": sys_.params.friction_mode,
+        },
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Modal analysis
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class ModalResult:
+    """Undamped natural frequencies and mode shapes of the period-averaged system.
+
+    Attributes
+    ----------
+    natural_frequencies_hz : ndarray (6,)
+        Ascending (Hz); the rigid rotation is 0 Hz when k_t = 0. With friction the averaged
+        stiffness matrix is not symmetric; the frequencies are sqrt(Re lambda)/(2 pi) and
+        ``max_imag_ratio`` says how far from real the eigenvalues lambda were.
+    mode_shapes : ndarray (6, 6)
+        Column i is mode i in the DOF order of ``DOF_NAMES`` (m, rad), scaled so that the
+        largest component in line-of-action units (u = r_b theta) is +1.
+    energy_fractions : ndarray (6, 6)
+        Column i: the share of each DOF in the modal kinetic energy (sums to 1).
+    dominant_dof : tuple of str
+        Per mode, the DOF with the largest energy share; ``"rigid"`` for the rigid rotation.
+    friction : bool
+        Whether the friction terms were kept in the averaged stiffness matrix.
+    max_imag_ratio : float
+        max |Im lambda| / |lambda| over the elastic modes (0 without friction).
+    """
+
+    natural_frequencies_hz: FloatArray
+    mode_shapes: FloatArray
+    energy_fractions: FloatArray
+    dominant_dof: tuple[str, ...]
+    friction: bool
+    max_imag_ratio: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict: ``natural_frequencies_hz`` and ``modes`` (one entry per mode)."""
+        from models.response import DOF_NAMES
+
+        modes = []
+        for i, f in enumerate(self.natural_frequencies_hz):
+            modes.append(
+                {
+                    "index": i + 1,
+                    "frequency_hz": float(f),
+                    "dominant_dof": self.dominant_dof[i],
+                    "shape": {n: float(self.mode_shapes[j, i]) for j, n in enumerate(DOF_NAMES)},
+                    "energy_fraction": {
+                        n: float(self.energy_fractions[j, i]) for j, n in enumerate(DOF_NAMES)
+                    },
+                }
+            )
+        return {
+            "natural_frequencies_hz": [float(f) for f in self.natural_frequencies_hz],
+            "friction": self.friction,
+            "max_imag_ratio": self.max_imag_ratio,
+            "modes": modes,
+        }
+
+    def to_pandas(self) -> Any:
+        """One row per mode: frequency, dominant DOF, and the shape and energy per DOF."""
+        import pandas as pd
+
+        from models.response import DOF_NAMES
+
+        rows = []
+        for i, f in enumerate(self.natural_frequencies_hz):
+            row: dict[str, Any] = {
+                "mode": i + 1,
+                "frequency_hz": float(f),
+                "dominant_dof": self.dominant_dof[i],
+            }
+            for j, n in enumerate(DOF_NAMES):
+                row[f"shape_{n}"] = float(self.mode_shapes[j, i])
+                row[f"energy_{n}"] = float(self.energy_fractions[j, i])
+            rows.append(row)
+        return pd.DataFrame(rows).set_index("mode")
+
+
+def modal_matrices(sys_: LumpedSystem, *, friction: bool) -> tuple[FloatArray, FloatArray]:
+    """(M, K_bar) (6, 6) in q coordinates; without friction the mesh term is k_bar d d^T."""
+    mass = np.diag(sys_.mass)
+    if friction:
+        return mass, sys_.mean_stiffness_matrix()
+    w0, _ = sys_.fourier(0)
+    k_bar = float(w0[0, 1].real)  # period mean of k_m(t)
+    return mass, np.diag(sys_.stiffness) + k_bar * np.outer(D_VEC, D_VEC)
+
+
+def _modes_from(mass: FloatArray, k: FloatArray, rigid_free: bool, friction: bool) -> ModalResult:
+    from scipy.linalg import eig, eigh
+
+    from models.response import DOF_NAMES
+
+    m = np.diag(mass)
+    if friction:
+        lam_c, vec_c = eig(k, mass)
+        order = np.argsort(lam_c.real)
+        lam_c, vec_c = lam_c[order], vec_c[:, order]
+        scale = np.maximum(np.abs(lam_c), 1e-300)
+        elastic = np.abs(lam_c.real) > 1e-6 * float(np.max(np.abs(lam_c.real)))
+        imag = float(np.max(np.abs(lam_c.imag[elastic]) / scale[elastic])) if elastic.any() else 0.0
+        lam = lam_c.real
+        # real representative of each (nearly real) eigenvector
+        vec = np.empty((6, 6))
+        for i in range(6):
+            v = vec_c[:, i]
+            v = v * np.exp(-1j * np.angle(v[np.argmax(np.abs(v))]))
+            vec[:, i] = v.real
+    else:
+        lam, vec = eigh(k, mass)
+        imag = 0.0
+    lam = np.where(np.abs(lam) < 1e-9 * float(np.max(np.abs(lam))), 0.0, lam)
+    freqs = np.sqrt(np.maximum(lam, 0.0)) / (2.0 * math.pi)
+    shapes = vec / vec[np.argmax(np.abs(vec), axis=0), np.arange(6)]
+    energy = m[:, None] * shapes**2
+    energy /= energy.sum(axis=0, keepdims=True)
+    dominant = []
+    for i in range(6):
+        if rigid_free and freqs[i] == 0.0:
+            dominant.append("rigid")
+        else:
+            dominant.append(DOF_NAMES[int(np.argmax(energy[:, i]))])
+    return ModalResult(
+        natural_frequencies_hz=freqs,
+        mode_shapes=shapes,
+        energy_fractions=energy,
+        dominant_dof=tuple(dominant),
+        friction=friction,
+        max_imag_ratio=imag,
+    )
+
+
+def modes(
+    pair: GearPair, params: LumpedParams | None = None, *, friction: bool = False
+) -> ModalResult:
+    """Undamped natural frequencies and mode shapes (seed Table 2's eigenproblem).
+
+    The time-varying mesh stiffness is replaced by its period mean, so K_bar = K_s +
+    <kw> d^T. ``friction=False`` drops the friction terms (K_bar symmetric, M^-1 K_bar has
+    real eigenvalues); ``friction=True`` keeps their period average (non-symmetric; the x
+    frequencies do not change because x does not feed back into delta).
+
+    Mode shapes are returned in DOF units (m, rad); see :class:`ModalResult`.
+    """
+    sys_ = assemble(pair, params)
+    mass, k = modal_matrices(sys_, friction=friction)
+    res = _modes_from(mass, k, sys_.rigid_mode_free, friction)
+    rbp, rbg = sys_.base_radii_m
+    r = np.array([1.0, 1.0, rbp, 1.0, 1.0, rbg])
+    return ModalResult(
+        natural_frequencies_hz=res.natural_frequencies_hz,
+        mode_shapes=res.mode_shapes / r[:, None],
+        energy_fractions=res.energy_fractions,
+        dominant_dof=res.dominant_dof,
+        friction=friction,
+        max_imag_ratio=res.max_imag_ratio,
+    )

@@ -202,11 +202,10 @@ def mesh_coefficients(
     se = par[P_SE]
     sc = par[P_SC]
     pb = par[P_PB]
-    n_act = 0
-    for j in range(-3, 4):
-        s = sc + (phi - 0.5 + j) * pb
-        if sa <= s < se:
-            n_act += 1
+    # pairs j with sa <= sc + (phi - 1/2 + j) pb < se, i.e. j_lo <= j <= j_hi
+    j_lo = math.ceil((sa - sc) / pb - phi + 0.5)
+    j_hi = math.ceil((se - sc) / pb - phi + 0.5) - 1
+    n_act = max(j_hi - j_lo + 1, 0)
     code = int(par[P_MODEL])
     kbar = par[P_KMEAN]
     eps = par[P_EPS]
@@ -233,10 +232,8 @@ def mesh_coefficients(
     if par[P_SINGLE] > 0.5 or n_act == 0:
         _add_pair(sc + (phi - 0.5) * pb, k, cm, par, kw, cw)
     else:
-        for j in range(-3, 4):
-            s = sc + (phi - 0.5 + j) * pb
-            if sa <= s < se:
-                _add_pair(s, k / n_act, cm / n_act, par, kw, cw)
+        for j in range(j_lo, j_hi + 1):
+            _add_pair(sc + (phi - 0.5 + j) * pb, k / n_act, cm / n_act, par, kw, cw)
     return n_act
 
 
