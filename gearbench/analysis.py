@@ -60,7 +60,7 @@ def analyze_source(
     stream, meta = source.stream, source.metadata
     zp = teeth_pinion if teeth_pinion is not None else meta.gear_pair.teeth_pinion
     zg = teeth_gear if teeth_gear is not None else meta.gear_pair.teeth_gear
-    nominal = rpm if rpm is not None else meta.operating_point.speed_rpm
+    nominal: float | None = rpm if rpm is not None else meta.operating_point.speed_rpm
     if search_speed:
         nominal = None
     s = settings or AnalysisSettings()

@@ -112,13 +112,15 @@ def fit_line(
         return a2, res, bins
 
     if fit_frequency:
-        opt = scipy.optimize.minimize_scalar(
-            lambda c: evaluate(c)[1],
-            bounds=(centre - search_bins, centre + search_bins),
-            method="bounded",
-            options={"xatol": 1e-5},
-        )
-        centre = float(opt.x)
+        lo, hi = centre - search_bins, centre + search_bins
+        for _ in range(4):  # re-centre while the optimum sits on a bound (guess off by > 1 bin)
+            opt = scipy.optimize.minimize_scalar(
+                lambda c: evaluate(c)[1], bounds=(lo, hi), method="bounded", options={"xatol": 1e-5}
+            )
+            centre = float(opt.x)
+            if min(centre - lo, hi - centre) > 1e-3:
+                break
+            lo, hi = centre - search_bins, centre + search_bins
     a2, res, bins = evaluate(centre)
     scale = float(np.sqrt(np.mean(power[bins] ** 2))) if bins.size else 1.0
     snr = 10 * math.log10(a2 / noise_power) if noise_power > 0 and a2 > 0 else math.inf

@@ -1,0 +1,192 @@
+"""analyze(): block-wise invariance, bad input, JSON, the source bridge and the CLI command."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acquisition.array_source import ArraySource
+from acquisition.contracts import ChannelInfo, RunMetadata, StreamDescription
+from gearbench.analysis import analyze_source
+from gearbench.cli import main
+from models.geometry import GearPair, OperatingPoint
+from processing.analysis import AnalysisResult, AnalysisSettings, analyze
+from processing.errors import ProcessingError
+from processing.features import FEATURE_COLUMNS, validate_feature_table
+
+FS = 8192.0
+ZP, ZG = 55, 75
+
+
+def _signal(
+    rng: np.random.Generator, duration_s: float, rpm: float = 800.0, noise: float = 0.2
+) -> np.ndarray:
+    n = int(duration_s * FS)
+    t = np.arange(n) / FS
+    fp = rpm / 60
+    fm = ZP * fp
+    x = (1 + 0.1 * np.cos(2 * np.pi * fp * t)) * 20 * np.cos(2 * np.pi * fm * t)
+    x += 4 * np.cos(2 * np.pi * 100.0 * t)  # a 100 Hz line for the velocity checks
+    return np.asarray(x + noise * rng.standard_normal(n))
+
+
+def _analyze(
+    x: np.ndarray, block: int, nominal: float | None = 800.0, **kw: object
+) -> AnalysisResult:
+    names = [f"c{i}" for i in range(x.shape[0])]
+    blocks = (x[:, i : i + block] for i in range(0, x.shape[1], block))
+    return analyze(
+        blocks,
+        fs_hz=FS,
+        channel_names=names,
+        teeth_pinion=ZP,
+        teeth_gear=ZG,
+        nominal_rpm=nominal,
+        settings=AnalysisSettings(**kw),  # type: ignore[arg-type]
+    )
+
+
+@pytest.fixture(scope="module")
+def two_channels() -> np.ndarray:
+    rng = np.random.default_rng(11)
+    return np.vstack([_signal(rng, 24.0), _signal(rng, 24.0)]).astype(np.float32)
+
+
+def test_result_does_not_depend_on_block_size(two_channels: np.ndarray) -> None:
+    a = _analyze(two_channels, 1000)
+    b = _analyze(two_channels, 8192 * 3 + 17)
+    fa = a.features.set_index(["channel", "feature"])["value"]
+    fb = b.features.set_index(["channel", "feature"])["value"]
+    assert fa.index.equals(fb.index)
+    # Same segments and filter recursions; only the float summation order of the moment
+    # merges differs: 1e-7 relative (NaNs compared as equal).
+    np.testing.assert_allclose(fa.to_numpy(), fb.to_numpy(), rtol=1e-7, equal_nan=True)
+
+
+def test_velocity_and_displacement_against_analytic_values() -> None:
+    # Almost no noise here: white acceleration noise integrates to displacement dominated by
+    # content near the high-pass corner (docs/processing.md), which would swamp the check.
+    x = _signal(np.random.default_rng(3), 24.0, noise=1e-4)[None, :].astype(np.float32)
+    res = _analyze(x, 4096)
+    ch = res.channels[0]
+    fm = ZP * 800 / 60
+    w1, wm = 2 * np.pi * 100.0, 2 * np.pi * fm
+    # Band RMS (10-1000 Hz) by omega arithmetic: the 100 Hz line and the mesh line with its
+    # two 1.0 sidebands. Spectral leakage and the 1/w^2 weighting across a line: 0.5 %.
+    v2 = (4 / w1) ** 2 / 2 + (20 / wm) ** 2 / 2 + 2 * (1 / wm) ** 2 / 2
+    assert ch.velocity_rms_mm_s == pytest.approx(math.sqrt(v2) * 1e3, rel=0.005)
+    # Displacement p-p from the time-domain trapezoid: 100 Hz term 4/w1^2 = 10.1 um, mesh term
+    # (with its 10 % AM) 20/wm^2 = 0.94 um, read low by the trapezoid gain squared (5.3 %).
+    # The peaks of both terms line up at some instant within 24 s, so p-p = 2 x (sum of the
+    # amplitudes) within the 0.2 % high-pass loss at 100 Hz: 1 %.
+    half = np.pi * fm / FS
+    mesh_d = 20 / wm**2 * (half / math.tan(half)) ** 2
+    d_pp = 2 * (4 / w1**2 + mesh_d * 1.1)
+    assert ch.displacement_pp_um == pytest.approx(d_pp * 1e6, rel=0.01)
+    assert ch.velocity_rms_mm_s == pytest.approx(5.45, abs=0.01)
+    assert ch.iso_zone == "D"  # class I: C/D boundary 4.5 mm/s
+
+
+def test_json_has_the_documented_fields(two_channels: np.ndarray) -> None:
+    d = _analyze(two_channels, 8192).to_dict()
+    text = json.dumps(d, allow_nan=False)  # strict JSON: NaN became null
+    assert json.loads(text) == d
+    assert d["speed_rpm"] == pytest.approx(800.0, rel=5e-4)
+    ch = d["channels"][0]
+    for key in (
+        "name",
+        "mesh_frequency_hz",
+        "harmonics",
+        "sidebands",
+        "velocity_rms_mm_s",
+        "displacement_pp_um",
+    ):
+        assert key in ch
+    assert set(ch["harmonics"][0]) >= {"order", "frequency_hz", "amplitude"}
+    sb = ch["sidebands"][0]
+    assert set(sb) >= {"harmonic", "offset_order", "shaft", "frequency_hz", "amplitude"}
+    assert isinstance(sb["offset_order"], int) and sb["shaft"] in ("pinion", "gear")
+    # Peak amplitudes: the 20 m/s^2 mesh line reads 20 (0.5 %), its pinion sidebands 1.0 (2 %).
+    assert ch["harmonics"][0]["amplitude"] == pytest.approx(20.0, rel=0.005)
+    p1 = [s for s in ch["sidebands"] if s["label"] in ("h1+1p", "h1-1p")]
+    assert [s["amplitude"] for s in p1] == pytest.approx([1.0, 1.0], rel=0.02)
+
+
+def test_feature_table_is_valid_and_records_methods(two_channels: np.ndarray) -> None:
+    res = _analyze(two_channels, 8192)
+    f = validate_feature_table(res.features)
+    assert list(f.columns) == list(FEATURE_COLUMNS)
+    row = f[(f["channel"] == "c0") & (f["feature"] == "fm4_pinion")].iloc[0]
+    assert "TSA over" in row["method"] and row["averages"] > 100
+    vel = f[(f["channel"] == "c0") & (f["feature"] == "velocity_rms_band")].iloc[0]
+    assert (vel["band_lo_hz"], vel["band_hi_hz"]) == (10.0, 1000.0)
+
+
+def test_nan_samples_are_refused(two_channels: np.ndarray) -> None:
+    x = two_channels.copy()
+    x[1, 50_000] = np.nan
+    with pytest.raises(ProcessingError, match=r"channel c1 has a NaN .* index 50000"):
+        _analyze(x, 8192)
+
+
+def test_a_flat_channel_is_flagged_and_the_rest_analysed(two_channels: np.ndarray) -> None:
+    x = two_channels.copy()
+    x[1] = 0.25
+    res = _analyze(x, 8192)
+    assert res.channels[1].dead and not res.channels[0].dead
+    assert any("c1 is flat" in w for w in res.warnings)
+    assert res.channels[1].harmonics == ()
+    assert res.channels[0].harmonics[0].amplitude == pytest.approx(20.0, rel=0.005)
+    with pytest.raises(ProcessingError, match="every channel is flat"):
+        _analyze(np.zeros((2, int(8 * FS)), dtype=np.float32), 8192)
+
+
+def test_clipping_is_flagged(two_channels: np.ndarray) -> None:
+    x = np.clip(two_channels, -15.0, 15.0)
+    res = _analyze(x, 8192)
+    assert any("look clipped" in w for w in res.warnings)
+    # Unclipped data: no such warning (float samples never repeat the block extreme 3 times).
+    assert not any("clipped" in w for w in _analyze(two_channels, 8192).warnings)
+
+
+def test_too_short_for_the_resolution_says_how_long(two_channels: np.ndarray) -> None:
+    with pytest.raises(ProcessingError, match=r"too short for the requested resolution.*segment_s"):
+        _analyze(two_channels[:, : int(2 * FS)], 8192)
+
+
+def _source(x: np.ndarray) -> ArraySource:
+    chans = tuple(ChannelInfo(n, unit="m/s^2") for n in ("pinion_x", "pinion_y"))
+    stream = StreamDescription(fs_hz=FS, channels=chans)
+    meta = RunMetadata(
+        operating_point=OperatingPoint(speed_rpm=800.0), gear_pair=GearPair(), source="array"
+    )
+    return ArraySource(x, stream, meta, block_size=3000)
+
+
+def test_analyze_source_takes_teeth_and_speed_from_the_metadata(two_channels: np.ndarray) -> None:
+    with _source(two_channels) as src:
+        res = analyze_source(src)
+    assert (res.teeth_pinion, res.teeth_gear) == (55, 75)
+    assert res.nominal_rpm == 800.0
+    assert [c.name for c in res.channels] == ["pinion_x", "pinion_y"]
+    # Same samples (float32 either way) through a different block size: same answer.
+    direct = _analyze(two_channels, 8192)
+    assert res.speed_rpm == pytest.approx(direct.speed_rpm, rel=1e-9)
+    assert res.settings.clip_levels_m_s2 == pytest.approx((490.3325,) * 2, rel=1e-6)
+    with _source(two_channels) as src:
+        searched = analyze_source(src, search_speed=True)
+    assert searched.nominal_rpm is None
+    assert searched.speed_rpm == pytest.approx(800.0, rel=5e-4)
+
+
+def test_analyze_command_missing_file_is_one_line_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["analyze", str(tmp_path / "nope.mcap")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("gearbench analyze: error:")
+    assert main(["analyze", str(tmp_path / "nope.mcap"), "--rpm-range", "100", "200"]) == 2
