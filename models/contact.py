@@ -62,6 +62,7 @@ HertzRadius = Literal["pitch_radii", "base_radii", "pitch_point_curvature"]
 DRIVE_MODES: tuple[str, ...] = ("speed", "torque")
 HERTZ_RADII: tuple[str, ...] = ("pitch_radii", "base_radii", "pitch_point_curvature")
 
+DEFAULT_MAX_STEP_S = 2e-6  # RK4 step unless told otherwise (s)
 MAX_EVENTS = 512  # contact-loss intervals kept in ``info`` (the count and total are exact)
 
 
@@ -869,7 +870,7 @@ def simulate_contact(
     *,
     duration_s: float = 1.0,
     out_step_s: float = 1e-4,
-    max_step_s: float = 2e-6,
+    max_step_s: float | None = None,
 ) -> Response:
     """Time response of the rigid-body tooth-contact model.
 
@@ -885,9 +886,10 @@ def simulate_contact(
         Simulated time (s); the output has ``round(duration_s / out_step_s)`` samples.
     out_step_s : float
         Output sample interval (s). The seed's run: 1 s at 1e-4 s.
-    max_step_s : float
-        Largest RK4 step (s); steps are also split at every pair entry and exit. 2e-6 s is
-        about 1/680 of the mesh period at 800 rpm and 0.05 rad of the highest contact mode.
+    max_step_s : float or None
+        Largest RK4 step (s); steps are also split at every pair entry and exit. ``None``:
+        min(2e-6 s, out_step_s); 2e-6 s is about 1/680 of the mesh period at 800 rpm and
+        0.05 rad of the highest contact mode.
 
     Returns
     -------
@@ -913,6 +915,8 @@ def simulate_contact(
         duration_s,
         f">= 2 out_step_s ({2 * out_step_s})",
     )
+    if max_step_s is None:
+        max_step_s = min(DEFAULT_MAX_STEP_S, out_step_s)
     require(
         math.isfinite(max_step_s) and 0 < max_step_s <= out_step_s,
         "max_step_s",
