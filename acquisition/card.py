@@ -1,0 +1,394 @@
+"""The NI-9234 sensor-and-card chain: sensitivity, AC coupling, clipping, anti-alias, 24-bit ADC.
+
+The chain a real IEPE channel goes through, in order (``docs/synthetic.md``):
+
+1. sensor: acceleration a (m/s^2) -> voltage v = S a, with S = sensitivity (mV/g) * 1e-3 / g0;
+2. AC coupling: first-order Butterworth high-pass at ``ac_cutoff_hz`` (the card's 0.5 Hz);
+3. input range: v is clipped to +-range_v (each clipped run becomes a ``clipping`` event);
+4. anti-aliasing: elliptic low-pass, passband edge ``antialias_fraction`` * fs, its ripple
+   centred on 0 dB (+-0.025 dB by default);
+5. ADC: rounding to 24-bit codes, LSB = 2 range_v / 2^24; codes saturate at -2^23 .. 2^23 - 1
+   (each saturated run of the filtered signal is an ``overload`` event);
+6. back to SI: code * LSB / S as float32.
+
+Filters are designed with :mod:`scipy.signal` (``butter``, ``ellip``, second-order sections).
+They run in one compiled pass per call that fuses the whole chain; each section is the
+transposed direct form II recursion of ``scipy.signal.sosfilt`` (the tests check that the
+output equals ``sosfilt``'s). Filter states are carried from call to call, so the output does
+not depend on how the input is split.
+
+A real NI-9234 on its internal timebase runs only at 51.2 kS/s / n (n = 1..31);
+:func:`hardware_rate` and :func:`resolve_rate` implement that rule.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import scipy.signal as sig
+from numba import njit
+from numpy.typing import NDArray
+
+from acquisition.contracts import StreamDescription
+from acquisition.errors import ConfigurationError
+
+#: Master timebase of the NI-9234 (Hz); data rate = (f_M / 256) / n.
+MASTER_TIMEBASE_HZ = 13.1072e6
+#: The rates the internal timebase can produce (S/s), for n = 1..31.
+HARDWARE_RATES_HZ: tuple[float, ...] = tuple(MASTER_TIMEBASE_HZ / 256.0 / n for n in range(1, 32))
+
+RatePolicy = Literal["coerce", "refuse"]
+
+
+def hardware_rate(fs_hz: float) -> tuple[float, int]:
+    """The internal-timebase rate nearest to ``fs_hz`` and its divisor n (51.2 kS/s / n).
+
+    Examples
+    --------
+    >>> round(hardware_rate(8192.0)[0], 1), hardware_rate(8192.0)[1]
+    (8533.3, 6)
+    """
+    if not (math.isfinite(fs_hz) and fs_hz > 0):
+        raise ConfigurationError(f"fs_hz must be > 0, got {fs_hz!r}")
+    n = min(range(1, 32), key=lambda k: abs(HARDWARE_RATES_HZ[k - 1] - fs_hz))
+    return HARDWARE_RATES_HZ[n - 1], n
+
+
+def resolve_rate(
+    fs_hz: float, *, strict: bool, policy: RatePolicy = "coerce"
+) -> tuple[float, str | None]:
+    """The rate the card will actually run at, and a notice when it differs from ``fs_hz``.
+
+    Parameters
+    ----------
+    fs_hz : float
+        Requested sample rate (Hz).
+    strict : bool
+        False: the synthetic card runs at any rate (as on an external timebase).
+        True: only the internal-timebase rates :data:`HARDWARE_RATES_HZ` are allowed.
+    policy : {"coerce", "refuse"}
+        With ``strict``: coerce to the nearest hardware rate, or raise.
+
+    Returns
+    -------
+    actual_fs_hz : float
+    notice : str or None
+        A sentence saying what was changed, or None.
+    """
+    if not (math.isfinite(fs_hz) and fs_hz > 0):
+        raise ConfigurationError(f"fs_hz must be > 0, got {fs_hz!r}")
+    if policy not in ("coerce", "refuse"):
+        raise ConfigurationError(f"rate policy must be 'coerce' or 'refuse', got {policy!r}")
+    if not strict:
+        return fs_hz, None
+    rate, n = hardware_rate(fs_hz)
+    if abs(rate - fs_hz) <= 1e-9 * rate:
+        return rate, None
+    if policy == "refuse":
+        raise ConfigurationError(
+            f"fs_hz = {fs_hz:g} S/s is not an NI-9234 internal-timebase rate (51.2 kS/s / n, "
+            f"n = 1..31); the nearest is {rate:.4f} S/s (n = {n})"
+        )
+    return rate, (
+        f"strict hardware rates: requested {fs_hz:g} S/s is not an NI-9234 internal-timebase rate; "
+        f"running at {rate:.4f} S/s (51.2 kS/s / {n})"
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class CardParams:
+    """Card chain parameters (defaults: NI-9234 datasheet values).
+
+    Parameters
+    ----------
+    adc_bits : int
+        ADC resolution (bits), 8..32.
+    coupling : {"AC", "DC"}
+        AC coupling adds the high-pass; IEPE excitation requires AC on the real card.
+    ac_cutoff_hz : float
+        -3 dB corner of the first-order AC-coupling high-pass (Hz).
+    antialias_fraction : float
+        Passband edge of the anti-alias low-pass as a fraction of fs, in (0, 0.5).
+    antialias_order : int
+        Order of the elliptic anti-alias filter.
+    antialias_ripple_db, antialias_stop_db : float
+        Passband ripple and stopband attenuation of the elliptic filter (dB).
+    """
+
+    adc_bits: int = 24
+    coupling: Literal["AC", "DC"] = "AC"
+    ac_cutoff_hz: float = 0.5
+    antialias_fraction: float = 0.45
+    antialias_order: int = 8
+    antialias_ripple_db: float = 0.05
+    antialias_stop_db: float = 90.0
+
+    def __post_init__(self) -> None:
+        if not 8 <= self.adc_bits <= 32:
+            raise ConfigurationError(f"adc_bits must be in 8..32, got {self.adc_bits!r}")
+        if self.coupling not in ("AC", "DC"):
+            raise ConfigurationError(f"coupling must be 'AC' or 'DC', got {self.coupling!r}")
+        if not (math.isfinite(self.ac_cutoff_hz) and self.ac_cutoff_hz > 0):
+            raise ConfigurationError(f"ac_cutoff_hz must be > 0, got {self.ac_cutoff_hz!r}")
+        if not 0.0 < self.antialias_fraction < 0.5:
+            raise ConfigurationError(
+                f"antialias_fraction must be in (0, 0.5), got {self.antialias_fraction!r}"
+            )
+        if not 1 <= self.antialias_order <= 16:
+            raise ConfigurationError(
+                f"antialias_order must be in 1..16, got {self.antialias_order!r}"
+            )
+        if not 0 < self.antialias_ripple_db < self.antialias_stop_db:
+            raise ConfigurationError(
+                "antialias_ripple_db and antialias_stop_db must satisfy 0 < ripple < stop, got "
+                f"{self.antialias_ripple_db!r} and {self.antialias_stop_db!r}"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class CardEvent:
+    """A contiguous run of clipped (input) or saturated (ADC) samples on one channel.
+
+    Attributes
+    ----------
+    kind : {"clipping", "overload"}
+        ``clipping``: the input voltage left +-range_v; ``overload``: the ADC code saturated.
+    channel : str
+    first_sample : int
+        Index of the first affected sample since stream start.
+    n_samples : int
+        Length of the run.
+    time_ns : int
+        Absolute time of ``first_sample`` (ns since epoch).
+    peak_v : float
+        Largest absolute voltage in the run before clipping (V).
+    """
+
+    kind: str
+    channel: str
+    first_sample: int
+    n_samples: int
+    time_ns: int
+    peak_v: float
+
+    @property
+    def message(self) -> str:
+        what = "input beyond range" if self.kind == "clipping" else "ADC code saturated"
+        return (
+            f"{self.kind} on {self.channel}: {what} for {self.n_samples} samples from sample "
+            f"{self.first_sample} (peak {self.peak_v:.3f} V)"
+        )
+
+
+@njit(cache=True)
+def _card_kernel(
+    a: NDArray[np.float64],
+    volts_per_unit: NDArray[np.float64],
+    range_v: NDArray[np.float64],
+    sos_hp: NDArray[np.float64],
+    zi_hp: NDArray[np.float64],
+    sos_aa: NDArray[np.float64],
+    zi_aa: NDArray[np.float64],
+    lsb_v: NDArray[np.float64],
+    code_min: int,
+    code_max: int,
+    codes: NDArray[np.int32],
+    v_in: NDArray[np.float64],
+    v_out: NDArray[np.float64],
+) -> tuple[int, int]:  # pragma: no cover - compiled
+    """Sensitivity, high-pass, clipping, anti-alias, quantisation; states updated in place.
+
+    Returns the number of clipped and of saturated samples. ``v_in`` receives the voltage at
+    the ADC input before clipping, ``v_out`` the filtered voltage before quantisation.
+    """
+    n_ch, n = a.shape
+    n_hp = sos_hp.shape[0]
+    n_aa = sos_aa.shape[0]
+    n_clip = 0
+    n_sat = 0
+    for c in range(n_ch):
+        s = volts_per_unit[c]
+        lim = range_v[c]
+        inv_lsb = 1.0 / lsb_v[c]
+        for i in range(n):
+            x = a[c, i] * s
+            for q in range(n_hp):  # transposed direct form II, as scipy.signal.sosfilt
+                y = sos_hp[q, 0] * x + zi_hp[c, q, 0]
+                zi_hp[c, q, 0] = sos_hp[q, 1] * x - sos_hp[q, 4] * y + zi_hp[c, q, 1]
+                zi_hp[c, q, 1] = sos_hp[q, 2] * x - sos_hp[q, 5] * y
+                x = y
+            v_in[c, i] = x
+            if x > lim:
+                x = lim
+                n_clip += 1
+            elif x < -lim:
+                x = -lim
+                n_clip += 1
+            for q in range(n_aa):
+                y = sos_aa[q, 0] * x + zi_aa[c, q, 0]
+                zi_aa[c, q, 0] = sos_aa[q, 1] * x - sos_aa[q, 4] * y + zi_aa[c, q, 1]
+                zi_aa[c, q, 1] = sos_aa[q, 2] * x - sos_aa[q, 5] * y
+                x = y
+            v_out[c, i] = x
+            k = np.rint(x * inv_lsb)
+            if k > code_max:
+                k = code_max
+                n_sat += 1
+            elif k < code_min:
+                k = code_min
+                n_sat += 1
+            codes[c, i] = np.int32(k)
+    return n_clip, n_sat
+
+
+def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """(start, stop) index pairs of the True runs of a 1-D mask."""
+    d = np.diff(mask.astype(np.int8), prepend=np.int8(0), append=np.int8(0))
+    starts = np.flatnonzero(d == 1)
+    stops = np.flatnonzero(d == -1)
+    return list(zip(starts.tolist(), stops.tolist(), strict=True))
+
+
+class CardChain:
+    """The stateful chain of one card: call :meth:`process` on consecutive sample ranges.
+
+    Parameters
+    ----------
+    stream : StreamDescription
+        Rate, channels (sensitivity, range) and start time of the stream.
+    params : CardParams
+        Filter and ADC parameters.
+    """
+
+    def __init__(self, stream: StreamDescription, params: CardParams | None = None) -> None:
+        self.stream = stream
+        self.params = params or CardParams()
+        p = self.params
+        fs = stream.fs_hz
+        n_ch = stream.n_channels
+        self.volts_per_m_s2 = np.array([c.volts_per_m_s2 for c in stream.channels])
+        self.range_v = np.array([c.range_v for c in stream.channels])
+        self.lsb_v = 2.0 * self.range_v / 2.0**p.adc_bits
+        self.code_max = 2 ** (p.adc_bits - 1) - 1
+        self.code_min = -(2 ** (p.adc_bits - 1))
+        if p.coupling == "AC":
+            if p.ac_cutoff_hz >= 0.5 * fs:
+                raise ConfigurationError(
+                    f"ac_cutoff_hz must be below fs/2 = {0.5 * fs:g} Hz, got {p.ac_cutoff_hz!r}"
+                )
+            self.sos_hp: NDArray[np.float64] | None = sig.butter(
+                1, p.ac_cutoff_hz, btype="highpass", fs=fs, output="sos"
+            )
+        else:
+            self.sos_hp = None
+        self.sos_aa: NDArray[np.float64] = sig.ellip(
+            p.antialias_order,
+            p.antialias_ripple_db,
+            p.antialias_stop_db,
+            p.antialias_fraction * fs,
+            btype="lowpass",
+            fs=fs,
+            output="sos",
+        )
+        # centre the passband ripple on 0 dB (+-ripple/2), as the card's flatness spec is stated
+        self.sos_aa[0, :3] *= 10.0 ** (p.antialias_ripple_db / 40.0)
+        # Filters start at rest: the sensor is switched on at t = 0 (a step, like the real card).
+        self._sos_hp_arr = np.zeros((0, 6)) if self.sos_hp is None else self.sos_hp
+        self._zi_hp_arr = np.zeros((n_ch, self._sos_hp_arr.shape[0], 2))
+        self._zi_aa_arr = np.zeros((n_ch, self.sos_aa.shape[0], 2))
+        self.events: list[CardEvent] = []
+        self._next_sample = 0
+
+    def frequency_response(self, freq_hz: NDArray[np.float64]) -> NDArray[np.complex128]:
+        """Complex gain of AC coupling times anti-alias filter at ``freq_hz`` (-)."""
+        f = np.asarray(freq_hz, dtype=float)
+        _, h = sig.sosfreqz(self.sos_aa, worN=f, fs=self.stream.fs_hz)
+        if self.sos_hp is not None:
+            _, h_hp = sig.sosfreqz(self.sos_hp, worN=f, fs=self.stream.fs_hz)
+            h = h * h_hp
+        return np.asarray(h, dtype=np.complex128)
+
+    def process_codes(
+        self, accel_m_s2: NDArray[np.float64], first_sample: int
+    ) -> NDArray[np.int32]:
+        """Run sensor + card on ``accel_m_s2`` (n_channels, n) and return the ADC codes.
+
+        ``first_sample`` must continue the previous call (the filter state is carried).
+        """
+        if first_sample != self._next_sample:
+            raise ConfigurationError(
+                f"card input must be contiguous: expected first_sample {self._next_sample}, "
+                f"got {first_sample}"
+            )
+        a = np.ascontiguousarray(accel_m_s2, dtype=np.float64)
+        if a.ndim != 2 or a.shape[0] != self.stream.n_channels:
+            raise ConfigurationError(
+                f"card input must have shape ({self.stream.n_channels}, n_samples), got {a.shape}"
+            )
+        codes = np.empty(a.shape, dtype=np.int32)
+        v_in = np.empty(a.shape)
+        v_out = np.empty(a.shape)
+        n_clip, n_sat = _card_kernel(
+            a,
+            self.volts_per_m_s2,
+            self.range_v,
+            self._sos_hp_arr,
+            self._zi_hp_arr,
+            self.sos_aa,
+            self._zi_aa_arr,
+            self.lsb_v,
+            self.code_min,
+            self.code_max,
+            codes,
+            v_in,
+            v_out,
+        )
+        if n_clip:
+            self._record(v_in, np.abs(v_in) > self.range_v[:, None], "clipping", first_sample)
+        if n_sat:
+            q = np.rint(v_out / self.lsb_v[:, None])
+            self._record(v_out, (q > self.code_max) | (q < self.code_min), "overload", first_sample)
+        self._next_sample = first_sample + a.shape[1]
+        return codes
+
+    def codes_to_m_s2(self, codes: NDArray[np.int32]) -> NDArray[np.float32]:
+        """ADC codes -> acceleration (m/s^2) as float32."""
+        scale = self.lsb_v / self.volts_per_m_s2
+        return (codes * scale[:, None]).astype(np.float32)
+
+    def process(self, accel_m_s2: NDArray[np.float64], first_sample: int) -> NDArray[np.float32]:
+        """Sensor + card: acceleration (n_channels, n) -> the card's samples (m/s^2, float32)."""
+        return self.codes_to_m_s2(self.process_codes(accel_m_s2, first_sample))
+
+    def _record(
+        self, v: NDArray[np.float64], mask: NDArray[np.bool_], kind: str, first_sample: int
+    ) -> None:
+        for ch in np.flatnonzero(mask.any(axis=1)).tolist():
+            name = self.stream.channels[ch].name
+            for start, stop in _runs(mask[ch]):
+                peak = float(np.max(np.abs(v[ch, start:stop])))
+                s0 = first_sample + start
+                prev = self._last_event(kind, name)
+                if prev is not None and prev.first_sample + prev.n_samples == s0:
+                    # the run continues across the chunk boundary: extend the previous event
+                    self.events[self.events.index(prev)] = CardEvent(
+                        kind,
+                        name,
+                        prev.first_sample,
+                        prev.n_samples + stop - start,
+                        prev.time_ns,
+                        max(prev.peak_v, peak),
+                    )
+                    continue
+                self.events.append(
+                    CardEvent(kind, name, s0, stop - start, self.stream.sample_time_ns(s0), peak)
+                )
+
+    def _last_event(self, kind: str, channel: str) -> CardEvent | None:
+        for e in reversed(self.events):
+            if e.kind == kind and e.channel == channel:
+                return e
+        return None
