@@ -939,31 +939,23 @@ def kernel_discontinuities(sys_: LumpedSystem) -> FloatArray:
     return np.unique(np.mod(np.array(ph), 1.0))
 
 
-def _moving_mean_last_period(
-    t_out: FloatArray, t_fine: FloatArray, y_fine: FloatArray, period: float
-) -> FloatArray:
-    """(1/T) * integral of y over [t - T, t] (over [0, t] while t < T), at the times t_out."""
-    cum = np.concatenate([[0.0], np.cumsum(0.5 * (y_fine[1:] + y_fine[:-1]) * np.diff(t_fine))])
-    hi = np.interp(t_out, t_fine, cum)
-    lo_t = np.maximum(t_out - period, 0.0)
-    lo = np.interp(lo_t, t_fine, cum)
-    width = t_out - lo_t
-    out = np.interp(t_out, t_fine, y_fine)
-    m = width > 0
-    out[m] = (hi[m] - lo[m]) / width[m]
-    return out
+def _rigid_drift(
+    t_out: FloatArray, t_fine: FloatArray, z: FloatArray, z_dot: FloatArray, period: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """One-period moving mean of z and of its two derivatives at the times ``t_out``.
 
-
-def _window_slope(
-    t_out: FloatArray, t_fine: FloatArray, y_fine: FloatArray, period: float
-) -> FloatArray:
-    """(y(t) - y(t - T)) / T (from 0 while t < T): the period mean of dy/dt."""
-    lo_t = np.maximum(t_out - period, 0.0)
-    width = t_out - lo_t
-    out = np.zeros_like(t_out)
-    m = width > 0
-    out[m] = (np.interp(t_out[m], t_fine, y_fine) - np.interp(lo_t[m], t_fine, y_fine)) / width[m]
-    return out
+    zbar(t) = (1/T) int_{t-T}^{t} z, zbar' = (z(t) - z(t-T))/T, zbar'' = (z'(t) - z'(t-T))/T
+    for t >= T; before that zbar continues linearly (C^1) from t = T.
+    """
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (z[1:] + z[:-1]) * np.diff(t_fine))])
+    tt = np.maximum(t_out, period)
+    mean = (np.interp(tt, t_fine, cum) - np.interp(tt - period, t_fine, cum)) / period
+    slope = (np.interp(tt, t_fine, z) - np.interp(tt - period, t_fine, z)) / period
+    curv = (np.interp(tt, t_fine, z_dot) - np.interp(tt - period, t_fine, z_dot)) / period
+    early = t_out < period
+    mean[early] += (t_out[early] - period) * slope[early]
+    curv[early] = 0.0
+    return mean, slope, curv
 
 
 def simulate(
@@ -974,6 +966,8 @@ def simulate(
     duration_s: float = 1.0,
     out_step_s: float = 1e-4,
     steps_per_period: int = 64,
+    initial_displacement: FloatArray | None = None,
+    initial_velocity: FloatArray | None = None,
 ) -> Response:
     """Time response of the lumped model by compiled fixed-step RK4.
 
@@ -996,6 +990,9 @@ def simulate(
         Output sample interval (s), > 0.
     steps_per_period : int
         Minimum RK4 steps per mesh period (>= 8).
+    initial_displacement, initial_velocity : ndarray (6,), optional
+        Initial state in DOF units (m, rad; m/s, rad/s). Default: the harmonic-balance mean
+        displacement and zero velocity.
 
     Returns
     -------
@@ -1030,6 +1027,20 @@ def simulate(
     p_vec = np.array([0.0, 0.0, ss.input_torque_nm / rbp, 0.0, 0.0, -op.load_torque_nm / rbg])
     r = np.array([1.0, 1.0, rbp, 1.0, 1.0, rbg])
     q0 = ss.harmonics[:, 0].real * r
+    v0 = np.zeros(6)
+    for name, given, target in (
+        ("initial_displacement", initial_displacement, q0),
+        ("initial_velocity", initial_velocity, v0),
+    ):
+        if given is not None:
+            g0 = np.asarray(given, dtype=np.float64)
+            require(
+                g0.shape == (6,) and bool(np.all(np.isfinite(g0))),
+                name,
+                g0.tolist() if g0.size <= 12 else g0.shape,
+                "6 finite values in the DOF order x_p, y_p, theta_p, x_g, y_g, theta_g",
+            )
+            target[:] = g0 * r
     q, v, a, fp, ff, pairs, zf, zdf = _rk4_run(
         sys_.kernel,
         sys_.mass,
@@ -1041,7 +1052,7 @@ def simulate(
         n_sub,
         n_out,
         q0,
-        np.zeros(6),
+        v0,
         kernel_discontinuities(sys_),
     )
     t: FloatArray = np.arange(n_out, dtype=np.float64) * out_step_s
@@ -1050,9 +1061,7 @@ def simulate(
     if sys_.rigid_mode_free:
         t_fine: FloatArray = np.arange(zf.shape[0], dtype=np.float64) * dt
         period = 1.0 / f_m
-        z_mean = _moving_mean_last_period(t, t_fine, zf, period)
-        zd_mean = _window_slope(t, t_fine, zf, period)
-        zdd_mean = _window_slope(t, t_fine, zdf, period)
+        z_mean, zd_mean, zdd_mean = _rigid_drift(t, t_fine, zf, zdf, period)
         for j in (2, 5):
             q[j] -= z_mean
             v[j] -= zd_mean

@@ -1,0 +1,73 @@
+"""Speed / load / friction sweeps of the lumped model."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from models import GearPair, OperatingPoint, ParameterError
+from models.lumped import LumpedParams, modes, steady_state
+from models.sweep import sweep, sweep_speed
+
+PAIR = GearPair()
+
+
+def test_speed_sweep_finds_the_mesh_mode_resonance_and_contact_loss() -> None:
+    speeds = np.linspace(100.0, 3000.0, 60)
+    res = sweep_speed(PAIR, speeds)
+    # The dynamic factor peaks where f_m meets the mesh mode (2115 Hz -> 2307 rpm): within
+    # one sweep step (49 rpm) plus the damping shift of the peak (< 1 %).
+    f_mesh = modes(PAIR).natural_frequencies_hz[-1]
+    rpm_res = f_mesh * 60 / 55
+    i = int(np.argmax(res.dynamic_factor))
+    assert abs(res.speed_rpm[i] - rpm_res) < 49.2 + 0.01 * rpm_res
+    assert res.dynamic_factor[i] > 1.5
+    assert np.all(res.dynamic_factor > 1.0)  # F_p(t) max is never below the static force
+    # contact loss is a band around that resonance (planning note: 2184..2388 rpm)
+    bands = res.contact_loss_band_rpm()
+    assert len(bands) == 1
+    lo, hi = bands[0]
+    assert lo < rpm_res < hi and lo > 2100 and hi < 2500
+    assert np.all(res.min_mesh_force_n[res.contact_loss] <= 0)
+    assert np.all(~res.unstable) and np.max(res.floquet_multiplier) < 1
+    # sweep rows equal independent single steady states (same N)
+    j = 17
+    ss = steady_state(PAIR, OperatingPoint(float(speeds[j]), 165.0), n_harmonics=16)
+    assert_allclose(res.max_mesh_force_n[j], ss.max_mesh_force_n, rtol=1e-12)
+    assert_allclose(res.peak_to_peak[j, 1], ss.peak_to_peak(128)["y_p_um"] * 1e-6, rtol=1e-9)
+
+
+def test_friction_and_load_grid() -> None:
+    res = sweep(
+        PAIR,
+        speeds_rpm=[800.0],
+        load_torques_nm=[100.0, 200.0],
+        friction_coefficients=[0.0, 0.05, 0.1],
+        check_stability=False,
+    )
+    assert len(res) == 6
+    df = res.to_pandas()
+    assert list(df["friction_coefficient"]) == [0.0, 0.0, 0.05, 0.05, 0.1, 0.1]
+    assert list(df["load_torque_nm"]) == [100.0, 200.0] * 3
+    # linear model: amplitudes proportional to load (rounding only)
+    assert_allclose(res.peak_to_peak[1::2], 2 * res.peak_to_peak[0::2], rtol=1e-9, atol=1e-20)
+    # the seed's friction study: x vibration grows with f (zero without), input torque too
+    x_pp = df[df.load_torque_nm == 200.0]["pp_x_g_um"].to_numpy()
+    assert x_pp[0] < 1e-9 and 0 < x_pp[1] < x_pp[2]
+    assert_allclose(x_pp[2] / x_pp[1], 2.0, rtol=0.1)  # first order in f
+    tp = df[df.load_torque_nm == 200.0]["input_torque_nm"].to_numpy()
+    assert tp[0] == pytest.approx(200.0 * 55 / 75, rel=1e-9) and tp[0] < tp[1] < tp[2]
+    # phases of the x response are defined only with friction
+    assert math.isnan(res.phase_rad[0, 0]) and np.isfinite(res.phase_rad[2, 0])
+
+
+def test_sweep_rejects_bad_input() -> None:
+    with pytest.raises(ParameterError, match="speed_rpm"):
+        sweep_speed(PAIR, [800.0, -1.0])
+    with pytest.raises(ParameterError, match="points_per_period"):
+        sweep(PAIR, speeds_rpm=[800.0], points_per_period=2)
+    with pytest.raises(ParameterError, match="friction_coefficient"):
+        sweep(PAIR, LumpedParams(), speeds_rpm=[800.0], friction_coefficients=[0.7])
