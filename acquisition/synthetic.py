@@ -15,9 +15,10 @@ Signal model (``docs/synthetic.md`` has the equations and the parameter table):
    filter and 24-bit quantisation.
 
 Determinism: the stream is generated in fixed chunks of :data:`CHUNK` samples whatever the
-block size. Shaft angles are closed-form functions of the sample index, the noise of chunk j
-comes from ``numpy.random.default_rng([seed, j])`` and the filter states are carried from chunk
-to chunk, so a seed gives bit-identical samples for any block size, paced or not.
+block size. Shaft and mesh phases are closed-form functions of the sample index (anchored every
+:data:`SEGMENT` samples, rotated exactly in between), the noise of chunk j comes from
+``numpy.random.Generator(numpy.random.SFC64([seed, j]))`` and the filter states are carried
+from chunk to chunk, so a seed gives bit-identical samples for any block size, paced or not.
 """
 
 from __future__ import annotations
@@ -41,7 +42,6 @@ from acquisition.contracts import (
     DeviceInfo,
     RunMetadata,
     StreamDescription,
-    make_block,
 )
 from acquisition.errors import ConfigurationError
 from acquisition.faults import FAULTS, FaultParams, Modulation, build_modulation, check_fault
@@ -684,12 +684,15 @@ class SyntheticNI9234:
                 if n_pending < bs and first + n_pending < total:
                     continue
                 buf = pending[0] if len(pending) == 1 else np.concatenate(pending, axis=1)
+                buf.flags.writeable = False
                 pos = 0
                 while n_pending - pos >= bs or (first + n_pending >= total and pos < n_pending):
                     stop = min(pos + bs, n_pending)
                     if pacer is not None:
                         pacer.wait_until_sample(first + stop)
-                    yield make_block(self._stream, buf[:, pos:stop], first + pos, seq)
+                    # a read-only view: Block keeps it without a copy
+                    start = first + pos
+                    yield Block(buf[:, pos:stop], start, self._stream.sample_time_ns(start), seq)
                     seq += 1
                     pos = stop
                 first += pos
@@ -721,8 +724,9 @@ class SyntheticNI9234:
                     f"noise is defined per chunk of {CHUNK} samples: first_sample must be a "
                     f"multiple of {CHUNK} and n <= {CHUNK}, got {first_sample} and {n}"
                 )
-            rng = np.random.default_rng([c.seed, first_sample // CHUNK])
-            out += rng.standard_normal((self._stream.n_channels, CHUNK))[:, :n] * p.noise_rms_m_s2
+            rng = np.random.Generator(np.random.SFC64([c.seed, first_sample // CHUNK]))
+            noise_chunk = rng.standard_normal((self._stream.n_channels, CHUNK), dtype=np.float32)
+            out += noise_chunk[:, :n] * np.float32(p.noise_rms_m_s2)
         if first_sample % SEGMENT:
             raise ConfigurationError(
                 f"first_sample must be a multiple of {SEGMENT}, got {first_sample}"
