@@ -94,6 +94,7 @@ class RunConfig:
     tolerances: Tolerances = field(default_factory=Tolerances)
     rerun: bool = True
     calibrate: bool = False
+    report: bool = True  # False: score only (no HTML/JSON/Parquet), for sweeps and tests
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.duration_s) and 1.0 <= self.duration_s <= 600.0):
@@ -138,6 +139,7 @@ class JobResult:
             "unscored": d["unscored"],
             "n_metrics": d["n_metrics"],
             "n_failed": d["n_failed"],
+            "failed": d["failed"],
             "recording": str(self.recording),
             "files": {k: str(v) for k, v in self.files.items()},
             "stages": [{"stage": s, "status": st, "seconds": t} for s, st, t in self.stages],
@@ -300,6 +302,25 @@ def _analysis_features(analysis: Any) -> pd.DataFrame:
     return feats
 
 
+def measured_noise_floor(analysis: Any) -> list[float]:
+    """Per channel: the white-noise RMS (m/s^2) of the measurement's averaged spectrum."""
+    from gearbench.predict import noise_floor_rms
+
+    s = analysis.settings
+    nperseg = round(s.segment_s * analysis.fs_hz)
+    return [
+        noise_floor_rms(
+            ca.spectrum_amplitude,
+            ca.spectrum_freqs_hz,
+            fs_hz=analysis.fs_hz,
+            nperseg=nperseg,
+            window=s.window,
+            averages=analysis.averages,
+        )
+        for ca in analysis.channels
+    ]
+
+
 def _predicted_table(
     runs: Sequence[ModelRun], analysis: Any, metadata: Any, stream: Any, n_samples: int
 ) -> pd.DataFrame:
@@ -321,11 +342,16 @@ def _predicted_table(
         )
         return pd.DataFrame(res.features)
 
+    noise = measured_noise_floor(analysis)
     tables = []
     for r in runs:
         tables.append(
             predicted_features(
-                r.prediction, analyze_signal, fs_hz=stream.fs_hz, n_samples=n_samples
+                r.prediction,
+                analyze_signal,
+                fs_hz=stream.fs_hz,
+                n_samples=n_samples,
+                noise_rms_m_s2=noise,
             )
         )
         tables.append(force_features(r.summary, r.name))
@@ -486,6 +512,8 @@ def _validate(
     calibrate: bool,
     rerun: bool,
     title: str,
+    run_id: str | None = None,
+    report: bool = True,
 ) -> JobResult:
     from gearbench.analysis import analyze_recording
     from gearbench.report import write_report
@@ -538,29 +566,48 @@ def _validate(
         with stages.stage("Rerun views (.rrd)"):
             from gearbench.viz import log_recording
 
-            log_recording(path, save=rrd, analysis=analysis, models=[r.response for r in runs])
+            model_lines = {
+                r.name: {
+                    ch: (
+                        np.array([f for _, f, _ in ls]),
+                        np.array([a for _, _, a in ls]),
+                    )
+                    for ch, ls in r.prediction.lines().items()
+                }
+                for r in runs
+            }
+            log_recording(
+                path,
+                save=rrd,
+                analysis=analysis,
+                models=[r.response for r in runs],
+                model_lines=model_lines,
+            )
             files["rrd"] = rrd
-    with stages.stage("report (HTML + JSON + Parquet)"):
-        data = _report_data(
-            title,
-            analysis,
-            metadata,
-            stream,
-            samples,
-            runs,
-            sc,
-            features,
-            stages.done,
-            cal_dict,
-            {"recording": str(path)},
-        )
-        rf = write_report(data, out_dir)
-    files["html"] = rf.html
-    files["json"] = rf.json
-    if rf.scores_parquet:
-        files["scores_parquet"] = rf.scores_parquet
-    if rf.features_parquet:
-        files["features_parquet"] = rf.features_parquet
+    if not report:
+        stages.skip("report (HTML + JSON + Parquet)", "not requested")
+    else:
+        with stages.stage("report (HTML + JSON + Parquet)"):
+            data = _report_data(
+                title,
+                analysis,
+                metadata,
+                stream,
+                samples,
+                runs,
+                sc,
+                features,
+                stages.done,
+                cal_dict,
+                {"recording": str(path)},
+            )
+            rf = write_report(data, out_dir)
+            files["html"] = rf.html
+            files["json"] = rf.json
+            if rf.scores_parquet:
+                files["scores_parquet"] = rf.scores_parquet
+            if rf.features_parquet:
+                files["features_parquet"] = rf.features_parquet
     summary = {
         "speed_rpm": float(metadata.operating_point.speed_rpm),
         "load_torque_nm": float(metadata.operating_point.load_torque_nm),
@@ -577,7 +624,7 @@ def _validate(
         "models": {r.name: r.summary for r in runs},
     }
     return JobResult(
-        run_id=metadata.run_id or path.stem,
+        run_id=run_id or metadata.run_id or path.stem,
         recording=path,
         score=sc,
         files=files,
@@ -640,7 +687,7 @@ def run_main_job(config: RunConfig | None = None, *, progress: Progress | None =
     rec_dir = cfg.out_dir if cfg.out_dir is not None else cfg.recordings_dir
     rec_dir.mkdir(parents=True, exist_ok=True)
     rec_path = rec_dir / f"{cfg.run_id}.mcap"
-    total = 5 + len(cfg.models) + int(cfg.calibrate) + int(cfg.rerun)
+    total = 4 + int(cfg.report) + len(cfg.models) + int(cfg.calibrate) + int(cfg.rerun)
     stages = _Stages(progress, total)
     syn = SyntheticConfig(
         duration_s=cfg.duration_s,
@@ -661,6 +708,8 @@ def run_main_job(config: RunConfig | None = None, *, progress: Progress | None =
         calibrate=cfg.calibrate,
         rerun=cfg.rerun,
         title=cfg.run_id,
+        run_id=cfg.run_id,
+        report=cfg.report,
     )
 
 

@@ -118,7 +118,15 @@ class SensorPrediction:
             for i, ch in enumerate(self.channels)
         }
 
-    def signal(self, fs_hz: float, n_samples: int, *, phase_shift_rad: float = 0.0) -> FloatArray:
+    def signal(
+        self,
+        fs_hz: float,
+        n_samples: int,
+        *,
+        phase_shift_rad: float = 0.0,
+        noise_rms_m_s2: Sequence[float] | None = None,
+        seed: int = 20261214,
+    ) -> FloatArray:
         """The noise-free sensor signal (n_channels, n_samples) (m/s^2) sampled at ``fs_hz``.
 
         Lines at or above the Nyquist frequency are left out (the card's anti-alias filter
@@ -126,6 +134,11 @@ class SensorPrediction:
         times it), to line a prediction up with a measurement for display. Sidebands carry the
         phase of their carrier (their true phase is not predicted; it moves peak values
         slightly, not amplitudes or RMS).
+
+        ``noise_rms_m_s2`` (one value per channel) adds white Gaussian noise of that RMS (seeded
+        with ``seed``): the measured noise floor of the sensor chain (:func:`noise_floor_rms`),
+        so that peak-to-peak values, which double integration makes noise-dominated, are
+        predicted like for like.
         """
         two_pi_t = (2.0 * np.pi / fs_hz) * np.arange(n_samples)
         nyq = 0.5 * fs_hz
@@ -136,6 +149,10 @@ class SensorPrediction:
                     continue
                 phase = float(np.angle(a)) + _harmonic_of(lab) * phase_shift_rad
                 out[i] += abs(a) * np.cos(f * two_pi_t + phase)
+        if noise_rms_m_s2 is not None:
+            rng = np.random.default_rng(seed)
+            sd = np.asarray(noise_rms_m_s2, dtype=float).reshape(-1, 1)
+            out += rng.standard_normal(out.shape) * sd
         return out
 
 
@@ -275,20 +292,56 @@ def mesh_phase_alignment(
     return float(np.angle(z) - np.angle(h1))
 
 
+def noise_floor_rms(
+    amplitude: FloatArray,
+    freqs_hz: FloatArray,
+    *,
+    fs_hz: float,
+    nperseg: int,
+    window: str,
+    averages: int,
+    band: tuple[float, float] = (0.05, 0.4),
+) -> float:
+    """White-noise RMS (m/s^2) of a channel from its averaged peak-amplitude spectrum.
+
+    A peak-scaled spectrum (A = 2 |X| / sum w) of white noise of variance s^2 has
+    E[A^2] = 4 s^2 ENBW / N per bin (ENBW in bins, N = ``nperseg``). The median of A^2 over
+    ``band`` (fractions of fs: above the 1/f region, below the anti-alias roll-off) is robust
+    to the few bins the lines occupy; power averaging over K segments makes A^2 a chi-square
+    with 2K degrees of freedom over 2K, whose median/mean ratio is divided out.
+    """
+    from scipy.stats import chi2
+
+    from processing.spectra import enbw_bins
+
+    f = np.asarray(freqs_hz)
+    a = np.asarray(amplitude)
+    m = (f >= band[0] * fs_hz) & (f <= band[1] * fs_hz)
+    if not m.any():
+        return 0.0
+    dof = 2 * max(int(averages), 1)
+    med_ratio = float(chi2.median(dof) / dof)
+    mean_a2 = float(np.median(a[m] ** 2)) / med_ratio
+    enbw = enbw_bins(window, nperseg)  # type: ignore[arg-type]
+    return math.sqrt(mean_a2 * nperseg / (4.0 * enbw))
+
+
 def predicted_features(
     prediction: SensorPrediction,
     analyze_signal: Callable[[FloatArray], pd.DataFrame],
     *,
     fs_hz: float,
     n_samples: int,
+    noise_rms_m_s2: Sequence[float] | None = None,
 ) -> pd.DataFrame:
-    """Run the measurement's analysis on the prediction's noise-free sensor signal.
+    """Run the measurement's analysis on the prediction's sensor signal.
 
     ``analyze_signal(samples)`` must return the feature table of the (n_channels, n) signal,
     computed with the measurement's settings; the ``source`` column is set to the model name
-    and ``method`` says it is a model prediction.
+    and ``method`` says it is a model prediction. ``noise_rms_m_s2`` adds the measured noise
+    floor (see :meth:`SensorPrediction.signal`).
     """
-    sig = prediction.signal(fs_hz, n_samples)
+    sig = prediction.signal(fs_hz, n_samples, noise_rms_m_s2=noise_rms_m_s2)
     feats = analyze_signal(sig).copy()
     feats["source"] = prediction.model
     feats["method"] = [f"{prediction.model} model via transfer; {m}" for m in feats["method"]]

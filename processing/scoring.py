@@ -341,7 +341,7 @@ class Score:
         return df
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``validate --json`` fields: overall, models, metrics, closer, unscored."""
+        """The ``validate --json`` fields: overall, models, metrics, closer, unscored, failed."""
         return {
             "overall": self.overall,
             "models": dict(self.models),
@@ -350,6 +350,7 @@ class Score:
             "unscored": list(self.unscored),
             "n_metrics": len(self.metrics),
             "n_failed": len(self.failed()),
+            "failed": [{"name": m.name, "model": m.model} for m in self.failed()],
         }
 
 

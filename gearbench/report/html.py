@@ -90,6 +90,18 @@ def plot_traces(traces: Sequence[ChannelTrace]) -> str:
     return _png(fig)
 
 
+def _peak_decimate(
+    f: np.ndarray, a: np.ndarray, max_points: int = 3000
+) -> tuple[np.ndarray, np.ndarray]:
+    """Keep the largest value of every group of bins (peaks survive; ~1 point per pixel)."""
+    k = int(np.ceil(f.size / max_points))
+    if k <= 1:
+        return f, a
+    n = (f.size // k) * k
+    idx = np.argmax(a[:n].reshape(-1, k), axis=1) + np.arange(0, n, k)
+    return f[idx], a[idx]
+
+
 def plot_spectra(spectra: Sequence[SpectrumView]) -> str:
     """Averaged spectra with harmonics, sidebands and model lines, as base64 PNG."""
     import matplotlib
@@ -100,8 +112,7 @@ def plot_spectra(spectra: Sequence[SpectrumView]) -> str:
     n = len(spectra)
     fig, axes = plt.subplots(n, 1, figsize=(11, 2.4 * n + 0.6), sharex=True, squeeze=False)
     for ax, sp in zip(axes[:, 0], spectra, strict=True):
-        f = np.asarray(sp.freqs_hz)
-        a = np.asarray(sp.amplitude_m_s2)
+        f, a = _peak_decimate(np.asarray(sp.freqs_hz), np.asarray(sp.amplitude_m_s2))
         pos = a > 0
         ax.semilogy(f[pos], a[pos], color="tab:blue", lw=0.7, label="measured (averaged)")
         floor = float(np.median(a[pos])) if pos.any() else 1e-6
@@ -152,7 +163,11 @@ def plot_errors(data: ReportData) -> str | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    metrics = [m for m in data.score.metrics if math.isfinite(m.relative_error)]
+    metrics = [
+        m
+        for m in data.score.metrics
+        if math.isfinite(m.relative_error) and m.kind != "sideband_amplitude"
+    ]
     if not metrics:
         return None
     names = sorted({m.name for m in metrics})
@@ -166,12 +181,25 @@ def plot_errors(data: ReportData) -> str | None:
         ys = [y[i] + j * width for i, n in enumerate(names) if n in vals]
         xs = [100 * np.clip(vals[n].relative_error, -2, 2) for n in names if n in vals]
         ax.barh(ys, xs, height=width, color=colour, label=model)
-        for yi, n in zip(ys, [n for n in names if n in vals], strict=True):
-            allowed_rel = 100 * vals[n].allowed / abs(vals[n].measured) if vals[n].measured else 0
-            ax.plot([-allowed_rel, allowed_rel], [yi, yi], "|", color="k", ms=6)
+        allowed = [
+            100 * vals[n].allowed / abs(vals[n].measured) if vals[n].measured else 0.0
+            for n in names
+            if n in vals
+        ]
+        ax.plot(
+            np.concatenate([np.negative(allowed), allowed]),
+            np.concatenate([ys, ys]),
+            "|",
+            color="k",
+            ms=6,
+            ls="none",
+        )
     ax.set_yticks(y + 0.4 - width / 2, names, fontsize=6)
     ax.axvline(0, color="k", lw=0.5)
-    ax.set_xlabel("relative error (%), clipped to ±200 %; | marks the allowed error")
+    ax.set_xlabel(
+        "relative error (%), clipped to ±200 %; | marks the allowed error "
+        "(sidebands: see the table)"
+    )
     ax.invert_yaxis()
     ax.grid(alpha=0.3, axis="x")
     ax.legend(fontsize=8)
