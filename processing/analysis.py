@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -320,6 +321,8 @@ class AnalysisResult:
 
 
 class _Analyzer:
+    CHUNK = 65536  # samples processed per step (blocks are gathered up to this)
+
     def __init__(
         self,
         fs: float,
@@ -382,6 +385,12 @@ class _Analyzer:
         self.tsa_parts: list[NDArray[np.floating]] = []
         self.tsa_len = 0
         self.warnings: list[str] = []
+        self._pending: list[NDArray[np.floating]] = []
+        self._pending_len = 0
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gearbench-integrate")
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True)
 
     # -- streaming --------------------------------------------------------------------------
     def update(self, block: NDArray[np.floating]) -> None:
@@ -393,46 +402,73 @@ class _Analyzer:
             )
         if x.dtype not in (np.float32, np.float64):
             x = x.astype(np.float64)
-        nb = x.shape[1]
-        if nb == 0:
+        if x.shape[1] == 0:
             return
-        if not np.isfinite(x).all():
+        self._pending.append(x)
+        self._pending_len += x.shape[1]
+        if self._pending_len >= self.CHUNK:
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self._pending:
+            return
+        parts = self._pending
+        dtype = np.float32 if all(p.dtype == np.float32 for p in parts) else np.float64
+        x = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1, dtype=dtype)
+        self._pending, self._pending_len = [], 0
+        self._process(x)
+
+    def _integrate(self, x: NDArray[np.floating], n0: int) -> None:
+        v, d = self.integ.process(x)
+        skip = max(0, self.settle - n0)
+        if skip < x.shape[1]:
+            self.vel_m.update(v[:, skip:], higher=False)
+            self.disp_m.update(d[:, skip:], higher=False)
+
+    def _process(self, x: NDArray[np.floating]) -> None:
+        nb = x.shape[1]
+        hi = x.max(axis=1)
+        lo = x.min(axis=1)
+        if not (np.isfinite(hi).all() and np.isfinite(lo).all()):
             ch, i = np.argwhere(~np.isfinite(x))[0]
             raise ProcessingError(
                 f"channel {self.names[ch]} has a NaN or infinite sample at index "
                 f"{self.n + int(i)} ({(self.n + int(i)) / self.fs:.6g} s): refusing to analyse"
             )
-        self._clip_check(x)
-        self.acc_m.update(x)
-        v, d = self.integ.process(x)
-        skip = max(0, self.settle - self.n)
-        if skip < nb:
-            self.vel_m.update(v[:, skip:], higher=False)
-            self.disp_m.update(d[:, skip:], higher=False)
-        self.spec.update(x)
-        if self.tsa_len < self.tsa_target:
-            take = min(nb, self.tsa_target - self.tsa_len)
-            self.tsa_parts.append(np.array(x[:, :take], dtype=np.float64))
-            self.tsa_len += take
+        # Integration runs beside the spectra (numpy/scipy release the GIL): up to 2 cores.
+        job = self._pool.submit(self._integrate, x, self.n)
+        try:
+            self.acc_m.update(x, extremes=(lo, hi))
+            self._clip_check(x, lo, hi)
+            self.spec.update(x)
+            if self.tsa_len < self.tsa_target:
+                take = min(nb, self.tsa_target - self.tsa_len)
+                self.tsa_parts.append(np.array(x[:, :take], dtype=np.float64))
+                self.tsa_len += take
+        finally:
+            job.result()
         self.n += nb
 
-    def _clip_check(self, x: NDArray[np.floating]) -> None:
+    def _clip_check(
+        self, x: NDArray[np.floating], lo: NDArray[np.floating], hi: NDArray[np.floating]
+    ) -> None:
         if self.s.clip_levels_m_s2:
-            lv = np.asarray(self.s.clip_levels_m_s2)[:, None] * 0.999
-            self.clipped += np.count_nonzero(np.abs(x) >= lv, axis=1)
+            lv = np.asarray(self.s.clip_levels_m_s2) * 0.999
+            for c in np.flatnonzero((hi >= lv) | (lo <= -lv)):  # rare: only then count
+                self.clipped[c] += int(np.count_nonzero(np.abs(x[c]) >= lv[c]))
             return
-        hi = x.max(axis=1, keepdims=True)
-        lo = x.min(axis=1, keepdims=True)
-        live = (hi > lo)[:, 0]
-        n_hi = np.count_nonzero(x == hi, axis=1)
-        n_lo = np.count_nonzero(x == lo, axis=1)
         # A flat top: the block's extreme value repeated (real clipping holds the rail).
-        self.clipped += np.where(live & (n_hi >= 3), n_hi, 0) + np.where(
-            live & (n_lo >= 3), n_lo, 0
-        )
+        for c in range(self.nch):
+            if hi[c] <= lo[c]:
+                continue
+            for v in (hi[c], lo[c]):
+                k = int(np.count_nonzero(x[c] == v))
+                if k >= 3:
+                    self.clipped[c] += k
 
     # -- the end ----------------------------------------------------------------------------
     def finish(self) -> AnalysisResult:
+        self._flush()
         s = self.s
         if self.n == 0:
             raise ProcessingError("no samples: the source delivered no blocks")
@@ -1037,6 +1073,9 @@ def analyze(
     an = _Analyzer(
         fs_hz, channel_names, teeth_pinion, teeth_gear, nominal_rpm, settings or AnalysisSettings()
     )
-    for b in blocks:
-        an.update(b)
-    return an.finish()
+    try:
+        for b in blocks:
+            an.update(b)
+        return an.finish()
+    finally:
+        an.close()

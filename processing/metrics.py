@@ -62,23 +62,36 @@ class MomentAccumulator:
         self.min = np.full(n_channels, np.inf)
         self.max = np.full(n_channels, -np.inf)
 
-    def update(self, x: NDArray[np.floating], *, higher: bool = True) -> None:
-        """Merge the block ``(n_channels, n)``; ``higher=False`` skips the 3rd/4th moments."""
+    def update(
+        self,
+        x: NDArray[np.floating],
+        *,
+        higher: bool = True,
+        extremes: tuple[NDArray[np.floating], NDArray[np.floating]] | None = None,
+    ) -> None:
+        """Merge the block ``(n_channels, n)``.
+
+        ``higher=False`` skips the 3rd/4th moments (and computes the 2nd from raw power sums,
+        fine for zero-mean signals such as high-passed velocity); ``extremes`` passes the
+        block's (min, max) per channel when the caller has them already.
+        """
         nb = x.shape[-1]
         if nb == 0:
             return
-        xb = np.asarray(x, dtype=np.float64)
-        mb = xb.mean(axis=-1)
-        c = xb - mb[:, None]
-        c2 = c * c
-        m2b = c2.sum(axis=-1)
+        mb = x.mean(axis=-1, dtype=np.float64)
         if higher:
-            m3b = (c2 * c).sum(axis=-1)
+            c = x - mb[:, None]  # float64
+            c2 = c * c
+            m2b = c2.sum(axis=-1)
+            m3b = np.einsum("ij,ij->i", c2, c)
             m4b = np.einsum("ij,ij->i", c2, c2)
         else:
+            xb = np.asarray(x, dtype=np.float64)
+            m2b = np.maximum(np.einsum("ij,ij->i", xb, xb) - nb * mb * mb, 0.0)
             m3b = m4b = np.zeros_like(m2b)
-        self.min = np.minimum(self.min, xb.min(axis=-1))
-        self.max = np.maximum(self.max, xb.max(axis=-1))
+        lo_b, hi_b = extremes if extremes is not None else (x.min(axis=-1), x.max(axis=-1))
+        self.min = np.minimum(self.min, lo_b)
+        self.max = np.maximum(self.max, hi_b)
         na = self.n
         if na == 0:
             self.n, self.mean, self.m2, self.m3, self.m4 = nb, mb, m2b, m3b, m4b

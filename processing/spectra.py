@@ -289,9 +289,9 @@ class SpectrumAccumulator:
                 buf[..., start:stop], self.nperseg, axis=-1
             )[..., :: self.hop, :]
             spec = scipy.fft.rfft(segs * w, axis=-1)
-            p = spec.real.astype(np.float64) ** 2 + spec.imag.astype(np.float64) ** 2
-            p *= self._scale2
-            self._power += p.sum(axis=-2)
+            p = spec.real * spec.real
+            p += spec.imag * spec.imag  # |X|^2 in the FFT's precision, summed in float64
+            self._power += p.sum(axis=-2, dtype=np.float64)
             if self._track_band is not None:
                 self._track(p, s0)
             self._count += s1 - s0
@@ -301,14 +301,14 @@ class SpectrumAccumulator:
         self._pending = [tail] if tail.shape[-1] else []
         self._pending_len = tail.shape[-1]
 
-    def _track(self, p: NDArray[np.float64], s0: int) -> None:
+    def _track(self, p: NDArray[np.floating], s0: int) -> None:
         band = p[..., self._track_lo : self._track_hi]
         k = np.argmax(band, axis=-1)
         k = np.clip(k, 1, band.shape[-1] - 2)
-        lp = np.log(np.maximum(band, 1e-300))
-        a = np.take_along_axis(lp, (k - 1)[..., None], -1)[..., 0]
-        b = np.take_along_axis(lp, k[..., None], -1)[..., 0]
-        c = np.take_along_axis(lp, (k + 1)[..., None], -1)[..., 0]
+        a, b, c = (
+            np.log(np.maximum(np.take_along_axis(band, (k + j)[..., None], -1)[..., 0], 1e-30))
+            for j in (-1, 0, 1)
+        )
         den = a - 2 * b + c
         delta = np.where(den < 0, 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
         df = self.fs / self.nperseg
@@ -335,7 +335,7 @@ class SpectrumAccumulator:
                 f"({seen / self.fs:.3g} s) < one segment of {self.nperseg} samples "
                 f"({self.nperseg / self.fs:.3g} s, resolution {self.fs / self.nperseg:.4g} Hz)"
             )
-        power = self._power / self._count
+        power = self._power * (self._scale2 / self._count)
         df = self.fs / self.nperseg
         return Spectrum(
             freqs_hz=self.freqs_hz,
