@@ -1,0 +1,212 @@
+"""``gearbench simulate``: dynamic response of the gear pair at one operating point."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+NAME = "simulate"
+HELP = "simulate the gear pair at an operating point (lumped 6-DOF or tooth-contact model)"
+ORDER = 50
+
+STIFFNESS_MODELS = ("harmonic", "rectangular", "rectangular_fourier", "iso6336")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rpm", type=float, default=800.0, help="pinion speed (rpm, default 800)")
+    parser.add_argument(
+        "--torque", type=float, default=165.0, help="load torque on the gear (N m, default 165)"
+    )
+    parser.add_argument(
+        "--duration", type=float, default=1.0, help="simulated time (s, default 1.0)"
+    )
+    parser.add_argument(
+        "--out-step", type=float, default=1e-4, help="output sample interval (s, default 1e-4)"
+    )
+    parser.add_argument(
+        "--model",
+        choices=("lumped", "contact"),
+        default="lumped",
+        help="lumped 6-DOF model (default) or the rigid-body tooth-contact model",
+    )
+    parser.add_argument(
+        "--method",
+        choices=("time", "steady"),
+        default="time",
+        help="lumped model: RK4 time response (default) or the harmonic-balance steady state",
+    )
+    parser.add_argument(
+        "--friction", type=float, default=None, help="lumped model: friction coefficient f"
+    )
+    parser.add_argument(
+        "--stiffness-model",
+        choices=STIFFNESS_MODELS,
+        default=None,
+        help="lumped model: mesh stiffness model (default harmonic, the seed's)",
+    )
+    parser.add_argument(
+        "--params",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="model parameters (LumpedParams or ContactParams fields); default seed bench",
+    )
+    parser.add_argument(
+        "--periods",
+        type=int,
+        default=20,
+        help="mesh periods at the end of the run summarised as steady state (default 20)",
+    )
+    parser.add_argument(
+        "--out", type=Path, default=None, metavar="FILE", help="write the response (.parquet/.csv)"
+    )
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+def _lumped_params(args: argparse.Namespace) -> Any:
+    from dataclasses import replace
+
+    from gearbench.config import load_toml
+    from models.lumped import LumpedParams, seed_bench_params
+
+    p = seed_bench_params() if args.params is None else load_toml(LumpedParams, args.params)
+    changes: dict[str, Any] = {}
+    if args.friction is not None:
+        changes["friction_coefficient"] = args.friction
+    if args.stiffness_model is not None:
+        changes["stiffness_model"] = args.stiffness_model
+    return replace(p, **changes) if changes else p
+
+
+def _contact_response(args: argparse.Namespace, pair: Any, op: Any) -> tuple[Any, dict[str, Any]]:
+    from gearbench.errors import UsageError
+
+    for flag, value in (("--friction", args.friction), ("--stiffness-model", args.stiffness_model)):
+        if value is not None:
+            raise UsageError(
+                f"{flag} applies to the lumped model; for --model contact set the contact "
+                "parameters in --params FILE.toml"
+            )
+    if args.method != "time":
+        raise UsageError("--method steady applies to the lumped model only")
+    try:
+        from models.contact import ContactParams, simulate_contact
+    except ImportError as exc:
+        raise UsageError(f"--model contact is not available yet ({exc})") from None
+    from gearbench.config import load_toml
+
+    prm = None if args.params is None else load_toml(ContactParams, args.params)
+    resp = simulate_contact(pair, op, prm, duration_s=args.duration, out_step_s=args.out_step)
+    return resp, {}
+
+
+def _summary(resp: Any, args: argparse.Namespace, extra: dict[str, Any]) -> dict[str, Any]:
+    win = resp.last_periods(args.periods) if args.method == "time" else resp
+    forces = win.mesh_force_summary()
+    return {
+        "model": resp.model,
+        "method": args.method,
+        "speed_rpm": resp.speed_rpm,
+        "torque_nm": resp.load_torque_nm,
+        "mesh_frequency_hz": resp.mesh_frequency_hz,
+        "duration_s": float(resp.t_s[-1] - resp.t_s[0] + resp.dt_s),
+        "window_s": float(win.t_s[-1] - win.t_s[0] + win.dt_s),
+        "mesh_force_n": {
+            "tangential_mean": forces["tangential_mean"],
+            "radial_mean": forces["radial_mean"],
+            "total_mean": forces["total_mean"],
+            "normal_mean": forces["normal_mean"],
+            "fluctuation_pct": forces["fluctuation_pct"],
+            "min": float(win.mesh_force_n.min()),
+            "max": float(win.mesh_force_n.max()),
+        },
+        "peak_to_peak": win.peak_to_peak(),
+        "transmission_error_pp_um": float(
+            (win.transmission_error_m.max() - win.transmission_error_m.min()) * 1e6
+        ),
+        "contact_loss": bool(resp.contact_loss),
+        "unstable": bool(resp.unstable),
+        **extra,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from gearbench.cli.output import print_json
+    from gearbench.errors import UsageError
+    from models import GearPair, OperatingPoint
+
+    if args.periods < 1:
+        raise UsageError(f"--periods must be >= 1, got {args.periods}")
+    if args.out is not None and args.out.suffix not in (".parquet", ".csv"):
+        raise UsageError(f"--out must end in .parquet or .csv, got {str(args.out)!r}")
+    pair = GearPair()
+    op = OperatingPoint(speed_rpm=args.rpm, load_torque_nm=args.torque)
+    f_m = pair.mesh_frequency_hz(op.speed_rpm)
+    if args.method == "time" and args.periods / f_m > args.duration / 2:
+        raise UsageError(
+            f"--periods {args.periods} at {f_m:.1f} Hz needs --duration >= "
+            f"{2 * args.periods / f_m:.3g} s (half the run is left for the start-up transient)"
+        )
+    extra: dict[str, Any]
+    if args.model == "contact":
+        resp, extra = _contact_response(args, pair, op)
+    else:
+        from models.lumped import simulate, steady_state
+        from models.serde import to_dict
+
+        params = _lumped_params(args)
+        if args.method == "steady":
+            ss = steady_state(pair, op, params)
+            resp = ss.to_response(1, 1024)
+            extra = {"input_torque_nm": ss.input_torque_nm}
+            extra["floquet_multiplier"] = ss.floquet_multiplier
+        else:
+            resp = simulate(pair, op, params, duration_s=args.duration, out_step_s=args.out_step)
+            extra = {
+                "input_torque_nm": resp.info["input_torque_nm"],
+                "floquet_multiplier": resp.info["floquet_multiplier"],
+                "integrator_step_s": resp.info["dt_s"],
+            }
+        extra["params"] = to_dict(params)
+    out = _summary(resp, args, extra)
+    if args.out is not None:
+        df = resp.to_pandas()
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        if args.out.suffix == ".parquet":
+            df.to_parquet(args.out)
+        else:
+            df.to_csv(args.out)
+        out["out"] = str(args.out)
+    if args.json:
+        print_json(out)
+        return 0
+    f = out["mesh_force_n"]
+    pp = out["peak_to_peak"]
+    print(
+        f"{out['model']} model ({out['method']}), {op.speed_rpm:g} rpm, {op.load_torque_nm:g} N m:"
+        f" mesh frequency {out['mesh_frequency_hz']:.2f} Hz"
+    )
+    print(
+        f"  mean mesh forces: F_t {f['tangential_mean']:.1f} N, F_r {f['radial_mean']:.1f} N, "
+        f"F_total {f['total_mean']:.1f} N; F_p fluctuation +-{f['fluctuation_pct']:.2f} %"
+    )
+    print(
+        "  peak-to-peak: "
+        + ", ".join(
+            f"{k.removesuffix('_um')} {v:.3f} um" if k.endswith("_um") else f"{k[:-4]} {v:.3g} rad"
+            for k, v in pp.items()
+        )
+    )
+    flags = []
+    if out["contact_loss"]:
+        flags.append("CONTACT LOSS (F_p <= 0: the linear model is invalid here)")
+    if out["unstable"]:
+        flags.append("UNSTABLE steady state (Floquet multiplier > 1)")
+    if "input_torque_nm" in out and math.isfinite(out["input_torque_nm"]):
+        print(f"  balanced input torque {out['input_torque_nm']:.3f} N m")
+    print("  " + ("; ".join(flags) if flags else "contact kept, steady state stable"))
+    if args.out is not None:
+        print(f"  response written to {args.out}")
+    return 0
