@@ -24,7 +24,7 @@ A real NI-9234 on its internal timebase runs only at 51.2 kS/s / n (n = 1..31);
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -300,6 +300,7 @@ class CardChain:
         self._zi_hp_arr = np.zeros((n_ch, self._sos_hp_arr.shape[0], 2))
         self._zi_aa_arr = np.zeros((n_ch, self.sos_aa.shape[0], 2))
         self.events: list[CardEvent] = []
+        self._open: dict[tuple[str, str], CardEvent] = {}
         self._next_sample = 0
 
     def frequency_response(self, freq_hz: NDArray[np.float64]) -> NDArray[np.complex128]:
@@ -346,11 +347,13 @@ class CardChain:
             v_in,
             v_out,
         )
-        if n_clip:
-            self._record(v_in, np.abs(v_in) > self.range_v[:, None], "clipping", first_sample)
-        if n_sat:
+        if n_clip or any(k[0] == "clipping" for k in self._open):
+            mask = np.abs(v_in) > self.range_v[:, None] if n_clip else None
+            self._record(v_in, mask, "clipping", first_sample)
+        if n_sat or any(k[0] == "overload" for k in self._open):
             q = np.rint(v_out / self.lsb_v[:, None])
-            self._record(v_out, (q > self.code_max) | (q < self.code_min), "overload", first_sample)
+            mask = (q > self.code_max) | (q < self.code_min) if n_sat else None
+            self._record(v_out, mask, "overload", first_sample)
         self._next_sample = first_sample + a.shape[1]
         return codes
 
@@ -363,32 +366,44 @@ class CardChain:
         """Sensor + card: acceleration (n_channels, n) -> the card's samples (m/s^2, float32)."""
         return self.codes_to_m_s2(self.process_codes(accel_m_s2, first_sample))
 
-    def _record(
-        self, v: NDArray[np.float64], mask: NDArray[np.bool_], kind: str, first_sample: int
-    ) -> None:
-        for ch in np.flatnonzero(mask.any(axis=1)).tolist():
-            name = self.stream.channels[ch].name
-            for start, stop in _runs(mask[ch]):
-                peak = float(np.max(np.abs(v[ch, start:stop])))
-                s0 = first_sample + start
-                prev = self._last_event(kind, name)
-                if prev is not None and prev.first_sample + prev.n_samples == s0:
-                    # the run continues across the chunk boundary: extend the previous event
-                    self.events[self.events.index(prev)] = CardEvent(
-                        kind,
-                        name,
-                        prev.first_sample,
-                        prev.n_samples + stop - start,
-                        prev.time_ns,
-                        max(prev.peak_v, peak),
-                    )
-                    continue
-                self.events.append(
-                    CardEvent(kind, name, s0, stop - start, self.stream.sample_time_ns(s0), peak)
-                )
+    def flush(self) -> None:
+        """Close the runs still open at the end of the input (call once after the last chunk)."""
+        for key in sorted(self._open, key=lambda k: self._open[k].first_sample):
+            self.events.append(self._open[key])
+        self._open.clear()
 
-    def _last_event(self, kind: str, channel: str) -> CardEvent | None:
-        for e in reversed(self.events):
-            if e.kind == kind and e.channel == channel:
-                return e
-        return None
+    def _record(
+        self, v: NDArray[np.float64], mask: NDArray[np.bool_] | None, kind: str, first_sample: int
+    ) -> None:
+        """Turn flagged runs into events; a run reaching the end of the input stays open.
+
+        An open run is continued by the next call or closed by it (or by :meth:`flush`), so an
+        event appears in ``events`` once, complete, whatever the chunking.
+        """
+        n = v.shape[1]
+        for ch, info in enumerate(self.stream.channels):
+            key = (kind, info.name)
+            runs = _runs(mask[ch]) if mask is not None and mask[ch].any() else []
+            pending = self._open.pop(key, None)
+            if pending is not None:
+                if runs and runs[0][0] == 0:
+                    _, stop = runs.pop(0)
+                    pending = replace(
+                        pending,
+                        n_samples=pending.n_samples + stop,
+                        peak_v=max(pending.peak_v, float(np.max(np.abs(v[ch, :stop])))),
+                    )
+                    if stop == n:
+                        self._open[key] = pending
+                        continue
+                self.events.append(pending)
+            for start, stop in runs:
+                s0 = first_sample + start
+                peak = float(np.max(np.abs(v[ch, start:stop])))
+                ev = CardEvent(
+                    kind, info.name, s0, stop - start, self.stream.sample_time_ns(s0), peak
+                )
+                if stop == n:
+                    self._open[key] = ev
+                else:
+                    self.events.append(ev)

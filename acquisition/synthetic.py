@@ -706,7 +706,10 @@ class SyntheticNI9234:
     def _chunks(self, card: CardChain) -> Iterator[NDArray[np.float32]]:
         for start in range(0, self._plan.n_samples, CHUNK):
             n = min(CHUNK, self._plan.n_samples - start)
-            yield card.process(self.clean_acceleration(start, n, noise=True), start)
+            chunk = card.process(self.clean_acceleration(start, n, noise=True), start)
+            if start + n >= self._plan.n_samples:
+                card.flush()  # events still open at the end of the stream
+            yield chunk
 
     def clean_acceleration(self, first_sample: int, n: int, *, noise: bool = False) -> NDArray:
         """Sensor acceleration before the card (n_channels, n) (m/s^2, float64).

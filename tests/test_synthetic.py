@@ -350,6 +350,13 @@ def test_clipping_events_come_from_the_card() -> None:
         assert e.peak_v > 5.0
     fs_m_s2 = 5.0 / (5.0 / 9.80665)  # full scale of a 5000 mV/g channel
     assert np.max(np.abs(data[2])) <= fs_m_s2 * (1 + 1e-6)
+    # the events do not depend on the block size, and no run is split in two
+    other = SyntheticNI9234(cfg, block_size=333)
+    for _ in other.blocks():
+        pass
+    assert other.events == src.events
+    ends = {(e.kind, e.channel, e.first_sample + e.n_samples) for e in src.events}
+    assert not any((e.kind, e.channel, e.first_sample) in ends for e in src.events)
 
 
 # --- configuration ----------------------------------------------------------------------------

@@ -165,7 +165,9 @@ def test_clipping_is_reported_as_events_with_sample_times() -> None:
     a = np.zeros((2, n))
     a[0, 5000:5200] = 8.0 / s  # 8 V: beyond +-5 V
     card.process(a[:, :5100], 0)  # the clipped run crosses the call boundary
+    assert not [e for e in card.events if e.kind == "clipping"]  # still open: not yet reported
     out = card.process(a[:, 5100:], 5100)
+    card.flush()
     clips = [e for e in card.events if e.kind == "clipping"]
     assert len(clips) == 1, card.events
     e = clips[0]
