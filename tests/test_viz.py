@@ -234,6 +234,25 @@ def test_samples_and_times_equal_the_recording(recording: Path, logged: dict[str
         )
 
 
+def test_velocity_trace_equals_whole_record_integration(
+    recording: Path, logged: dict[str, Any]
+) -> None:
+    # The view integrates batch by batch with carried filter state; the reference integrates
+    # the whole record at once with the same method (processing.integration, 10 Hz corner).
+    # Same arithmetic up to summation order: rtol 1e-9 of the trace's peak.
+    from acquisition.replay import ReplaySource
+    from processing.integration import integrate_time
+
+    src = ReplaySource(recording)
+    data = np.concatenate([b.data for b in src.blocks()], axis=1).astype(np.float64)
+    ref = integrate_time(data, FS, highpass_hz=10.0)
+    for i, ch in enumerate(src.stream.channel_names):
+        seq, _, val = _scalars(logged["rrd"], paths.velocity(ch))
+        np.testing.assert_array_equal(seq, np.arange(data.shape[1]))
+        peak = np.max(np.abs(ref.velocity[i]))
+        np.testing.assert_allclose(val, ref.velocity[i], rtol=0, atol=1e-9 * peak)
+
+
 def test_spectrum_peak_at_mesh_frequency(logged: dict[str, Any]) -> None:
     md = logged["metadata"]
     f_m = md.operating_point.speed_rpm / 60 * md.gear_pair.teeth_pinion

@@ -59,8 +59,12 @@ class ViewSettings:
     Parameters
     ----------
     max_trace_points : int
-        Largest number of points per channel and trace drawn at full rate. Longer recordings
-        are drawn as min/max envelopes with at most this many points (two per bin).
+        Largest number of points per channel of the acceleration trace drawn at full rate.
+        Longer recordings are drawn as min/max envelopes with at most this many points (two
+        per bin).
+    max_integrated_points : int
+        The same limit for the velocity and displacement traces (lower by default: they are
+        dominated by low frequencies, and halve the file size and logging time).
     batch_samples : int
         Samples accumulated before one ``send_columns`` call per entity.
     spectrum_nperseg : int
@@ -76,6 +80,7 @@ class ViewSettings:
     """
 
     max_trace_points: int = 500_000
+    max_integrated_points: int = 125_000
     batch_samples: int = 65_536
     spectrum_nperseg: int = 1024
     max_spectrogram_columns: int = 600
@@ -84,7 +89,12 @@ class ViewSettings:
     band: IntegratorBand = field(default_factory=IntegratorBand)
 
     def __post_init__(self) -> None:
-        for name in ("max_trace_points", "batch_samples", "max_spectrogram_columns"):
+        for name in (
+            "max_trace_points",
+            "max_integrated_points",
+            "batch_samples",
+            "max_spectrogram_columns",
+        ):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 2:
                 raise UsageError(f"{name} must be an integer >= 2, got {v!r}")
@@ -182,12 +192,11 @@ class BenchLogger:
         s = self.settings
         n_ch = stream.n_channels
         self.factor = decimation_factor(total_samples, s.max_trace_points)
-        self._dec = {
-            kind: MinMaxDecimator(n_ch, self.factor)
-            for kind in (
-                ("accel", "velocity", "displacement") if s.integrated_traces else ("accel",)
-            )
-        }
+        self.integrated_factor = decimation_factor(total_samples, s.max_integrated_points)
+        self._dec = {"accel": MinMaxDecimator(n_ch, self.factor)}
+        if s.integrated_traces:
+            for kind in ("velocity", "displacement"):
+                self._dec[kind] = MinMaxDecimator(n_ch, self.integrated_factor)
         self._integ = DisplayIntegrator(stream.fs_hz, n_ch, s.band)
         self._rms = RmsTrend(n_ch, max(1, round(s.rms_interval_s * stream.fs_hz)))
         frames_total = (total_samples or 0) // s.spectrum_nperseg
@@ -202,7 +211,8 @@ class BenchLogger:
         self._pending: dict[str, list[tuple[NDArray[np.int64], FloatArray]]] = {
             k: [] for k in self._dec
         }
-        self._pending_n = 0
+        self._raw: list[tuple[int, NDArray[np.float32]]] = []
+        self._raw_n = 0
         self._rms_pending: list[tuple[int, FloatArray]] = []
         self._next_sample: int | None = None
         self._events: list[tuple[int, str, str]] = []  # (time_ns, level, text)
@@ -248,9 +258,14 @@ class BenchLogger:
             f", source {md.source}"
             + (f", seed {md.seed}" if md.seed is not None else "")
             + (
-                f"; traces as min/max envelopes of {self.factor} samples"
+                f"; acceleration as min/max envelopes of {self.factor} samples"
                 if self.factor > 1
-                else "; traces at full rate"
+                else "; acceleration at full rate"
+            )
+            + (
+                f", velocity and displacement as envelopes of {self.integrated_factor} samples"
+                if self.integrated_factor > 1 and self.settings.integrated_traces
+                else ""
             )
         )
         self.event(self.stream.start_time_ns, "INFO", text)
@@ -271,6 +286,7 @@ class BenchLogger:
     # --- blocks ------------------------------------------------------------------------------
     def resync(self) -> None:
         """The next block follows a deliberate skip (a dropped live view): no gap event."""
+        self._process()
         self._next_sample = None
         self._integ.reset()
 
@@ -282,6 +298,7 @@ class BenchLogger:
                 f"{self.stream.n_channels}"
             )
         if self._next_sample is not None and block.first_sample != self._next_sample:
+            self._process()
             self.gaps += 1
             missing = block.first_sample - self._next_sample
             self.event(
@@ -292,24 +309,39 @@ class BenchLogger:
             )
             self._integ.reset()
         self._next_sample = block.end_sample
-        a = block.data
+        self._raw.append((block.first_sample, block.data))
+        self._raw_n += block.n_samples
+        self.samples_logged += block.n_samples
+        self.blocks_logged += 1
+        if self._raw_n >= self.settings.batch_samples:
+            self._process()
+            # send when enough points are waiting (envelopes: many batches per send)
+            waiting = sum(int(p[0].size) for p in self._pending["accel"])
+            if waiting >= self.settings.batch_samples:
+                self.flush_traces()
+
+    def _process(self) -> None:
+        """Run the contiguous blocks collected so far through the display chain at once
+        (filters and FFTs on a few large arrays instead of many small ones)."""
+        if not self._raw:
+            return
+        first = self._raw[0][0]
+        a = self._raw[0][1] if len(self._raw) == 1 else np.concatenate([r[1] for r in self._raw], 1)
+        self._raw.clear()
+        self._raw_n = 0
         v, d, vb = self._integ.push(a)
         for kind, x in (("accel", a), ("velocity", v), ("displacement", d)):
             if kind in self._dec:
-                idx, val = self._dec[kind].push(x, block.first_sample)
+                idx, val = self._dec[kind].push(x, first)
                 if idx.size:
                     self._pending[kind].append((idx, val))
-        starts, vals = self._rms.push(vb, block.first_sample)
+        starts, vals = self._rms.push(vb, first)
         self._rms_pending.extend(zip(starts, vals, strict=True))
-        self.spec.push(a, block.first_sample)
-        self._pending_n += block.n_samples
-        self.samples_logged += block.n_samples
-        self.blocks_logged += 1
-        if self._pending_n >= self.settings.batch_samples:
-            self.flush_traces()
+        self.spec.push(a, first)
 
     def flush_traces(self, *, final: bool = False) -> None:
         """Send the accumulated trace points (one ``send_columns`` per entity)."""
+        self._process()
         if final:
             for kind, dec in self._dec.items():
                 idx, val = dec.flush()
@@ -330,7 +362,6 @@ class BenchLogger:
             val = np.stack([v for _, v in self._rms_pending], axis=1) * 1e3  # m/s -> mm/s
             self._send_scalars([paths.velocity_rms(c) for c in self.stream.channel_names], idx, val)
             self._rms_pending.clear()
-        self._pending_n = 0
 
     def _send_scalars(
         self, entity_paths: Sequence[str], idx: NDArray[np.int64], val: FloatArray

@@ -7,6 +7,8 @@ the same blocks, so memory stays bounded however long the recording is.
 
 from __future__ import annotations
 
+import queue
+import threading
 import time
 import uuid
 from collections.abc import Iterator, Mapping, Sequence
@@ -75,10 +77,50 @@ class ViewSummary:
     warnings: tuple[str, ...] = field(default_factory=tuple)
 
 
-def _tap(source: Source, logger: BenchLogger) -> Iterator[NDArray[np.float32]]:
-    for block in source.blocks():
-        logger.push(block)
-        yield block.data
+def _log_and_analyze(src: Source, logger: BenchLogger, settings: Any | None) -> Any:
+    """Log the blocks here while ``processing.analysis.analyze`` consumes the same blocks in a
+    worker thread (NumPy, SciPy and Rerun release the GIL, so the two overlap). The queue
+    between them is bounded: memory stays bounded, and logging waits when analysis lags."""
+    from processing.analysis import analyze
+
+    stream, md = src.stream, src.metadata
+    q: queue.Queue[NDArray[np.float32] | None] = queue.Queue(maxsize=64)
+    out: dict[str, Any] = {}
+
+    def feed() -> Iterator[NDArray[np.float32]]:
+        while (item := q.get()) is not None:
+            yield item
+        out["fed"] = True
+
+    def work() -> None:
+        try:
+            out["result"] = analyze(
+                feed(),
+                fs_hz=stream.fs_hz,
+                channel_names=stream.channel_names,
+                teeth_pinion=md.gear_pair.teeth_pinion,
+                teeth_gear=md.gear_pair.teeth_gear,
+                nominal_rpm=md.operating_point.speed_rpm,
+                settings=settings,
+            )
+        except BaseException as exc:  # re-raised in the caller's thread
+            out["error"] = exc
+            # drain, so the producer never blocks on a dead worker
+            while "fed" not in out and q.get() is not None:
+                pass
+
+    worker = threading.Thread(target=work, name="gearbench-view-analysis", daemon=True)
+    worker.start()
+    try:
+        for block in src.blocks():
+            logger.push(block)
+            q.put(block.data)
+    finally:
+        q.put(None)
+        worker.join()
+    if "error" in out:
+        raise out["error"]
+    return out["result"]
 
 
 def log_source(
@@ -128,20 +170,10 @@ def log_source(
         logger.log_setup()
         result = analysis
         if result is None and compute_analysis:
-            from processing.analysis import analyze
-
-            result = analyze(
-                _tap(src, logger),
-                fs_hz=stream.fs_hz,
-                channel_names=stream.channel_names,
-                teeth_pinion=md.gear_pair.teeth_pinion,
-                teeth_gear=md.gear_pair.teeth_gear,
-                nominal_rpm=md.operating_point.speed_rpm,
-                settings=analysis_settings,
-            )
+            result = _log_and_analyze(src, logger, analysis_settings)
         else:
-            for _ in _tap(src, logger):
-                pass
+            for block in src.blocks():
+                logger.push(block)
         logger.log_events(getattr(src, "events", ()) or ())
     logger.log_events(events)
     logger.finish(display_spectrum=result is None)

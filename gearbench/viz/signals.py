@@ -76,10 +76,10 @@ class MinMaxDecimator:
 
     def push(self, data: NDArray[np.floating], first_sample: int) -> tuple[IntArray, FloatArray]:
         """Add a block; return (sample indices, values (n_channels, n_points)) ready to draw."""
-        x = np.asarray(data, dtype=np.float64)
+        x = np.asarray(data)  # reduce in the input precision; results are exact values of it
         if self.factor == 1:
             idx = np.arange(first_sample, first_sample + x.shape[1], dtype=np.int64)
-            return idx, x
+            return idx, x.astype(np.float64, copy=False)
         if (
             self._pending.shape[1] == 0
             or first_sample != self._pending_start + self._pending.shape[1]
@@ -122,7 +122,7 @@ class MinMaxDecimator:
         if n_bins == 0:
             return np.empty(0, dtype=np.int64), np.empty((self._n_channels, 0))
         r = x.reshape(self._n_channels, n_bins, self.factor)
-        val = np.empty((self._n_channels, 2 * n_bins))
+        val = np.empty((self._n_channels, 2 * n_bins), dtype=np.float64)
         val[:, 0::2] = r.min(axis=2)
         val[:, 1::2] = r.max(axis=2)
         base = start + self.factor * np.arange(n_bins, dtype=np.int64)
