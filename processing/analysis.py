@@ -275,6 +275,13 @@ class AnalysisResult:
                 "amplitude": "peak, m/s^2",
             },
             "velocity_band_hz": list(self.settings.velocity_band_hz),
+            "integration": {
+                "method": "trapezoidal rule + causal Butterworth high-pass after each "
+                "integration (displacement_pp_um, waveform metrics)",
+                "highpass_hz": self.settings.highpass_hz,
+                "highpass_order": self.settings.highpass_order,
+                "displacement_band_hz": [self.settings.highpass_hz, self.fs_hz / 2],
+            },
             "machine_class": self.settings.machine_class,
             "channels": [
                 {
@@ -510,6 +517,14 @@ class _Analyzer:
         f_max = s.alias_free_fraction * self.fs
         expected = self._expected_lines(f_m, rates, f_max)
         self._warn_resolution(f_m, rates, df)
+        gain = math.pi * f_m / self.fs / math.tan(math.pi * f_m / self.fs)
+        if 1 - gain > 0.01:
+            self.warnings.append(
+                f"time-domain velocity/displacement (trapezoidal rule) read the mesh line "
+                f"{100 * (1 - gain):.2g} % / {100 * (1 - gain * gain):.2g} % low at "
+                f"{f_m:.5g} Hz (gain (wT/2)/tan(wT/2)); the band velocity RMS (omega "
+                "arithmetic) is not affected"
+            )
         t_track, f_track = self.spec.track()
         steady = self._steadiness(f_m, f_track)
         vel_band = band_velocity_rms(spec.freqs_hz, spec.psd, s.velocity_band_hz)
