@@ -95,11 +95,38 @@ def _contact_response(args: argparse.Namespace, pair: Any, op: Any) -> tuple[Any
         from models.contact import ContactParams, simulate_contact
     except ImportError as exc:
         raise UsageError(f"--model contact is not available yet ({exc})") from None
-    from gearbench.config import load_toml
+    import numpy as np
 
-    prm = None if args.params is None else load_toml(ContactParams, args.params)
+    from gearbench.config import load_toml
+    from models.contact import mean_forces
+    from models.serde import to_dict
+
+    prm = ContactParams() if args.params is None else load_toml(ContactParams, args.params)
     resp = simulate_contact(pair, op, prm, duration_s=args.duration, out_step_s=args.out_step)
-    return resp, {}
+    info = resp.info
+    win = resp.last_periods(args.periods)
+    # exact time means (the impulsive contact forces alias in means over output samples)
+    forces = {**win.mesh_force_summary(), **mean_forces(resp, float(win.t_s[0]))}
+    fp = win.mesh_force_n
+    forces["fluctuation_pct"] = 100.0 * 0.5 * float(np.ptp(fp)) / forces["normal_mean"]
+    extra = {
+        "mesh_force_n": {**forces, "min": float(fp.min()), "max": float(fp.max())},
+        "input_torque_nm": info["input_torque_mean_nm"],
+        "floquet_multiplier": math.nan,  # not defined for the non-smooth contact model
+        "integrator_step_s": info["max_step_s"],
+        "params": to_dict(prm),
+        "contact": {
+            "time_fraction_pairs": {str(k): v for k, v in info["time_fraction_pairs"].items()},
+            "contact_ratio": info["contact_ratio"],
+            "contact_loss_events": info["contact_loss_events"],
+            "contact_loss_time_s": info["contact_loss_time_s"],
+            "back_flank_contact_time_s": info["back_flank_contact_time_s"],
+            "efficiency": info["efficiency"],
+            "mean_friction_coefficient": info["mean_friction_coefficient"],
+            "contact_stiffness_n_per_m1_5": info["contact_stiffness_n_per_m1_5"],
+        },
+    }
+    return resp, extra
 
 
 def _summary(resp: Any, args: argparse.Namespace, extra: dict[str, Any]) -> dict[str, Any]:

@@ -1,0 +1,75 @@
+"""``gearbench simulate --model contact``: same JSON fields as the lumped model, values, errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose
+
+from gearbench.cli import main
+
+
+def _json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict:  # type: ignore[type-arg]
+    assert main(list(argv)) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_contact_json_has_the_lumped_fields_and_torque_balance(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    lumped = _json(capsys, "simulate", "--duration", "0.1", "--json")
+    toml = tmp_path / "contact.toml"
+    toml.write_text("mu_static = 0.0\nmu_dynamic = 0.0\n", encoding="utf-8")
+    out_file = tmp_path / "resp.parquet"
+    contact = _json(
+        capsys, "simulate", "--model", "contact", "--duration", "0.1", "--params", str(toml),
+        "--out", str(out_file), "--json",
+    )  # fmt: skip
+    # every lumped field is there, with the same sub-fields (scoring and batch read both alike)
+    assert set(contact) >= set(lumped) - {"out"}
+    assert set(contact["mesh_force_n"]) >= set(lumped["mesh_force_n"])
+    assert list(contact["peak_to_peak"]) == list(lumped["peak_to_peak"])
+    assert contact["model"] == "contact" and contact["params"]["mu_dynamic"] == 0.0
+    # frictionless torque balance of the last 20 periods: F_t = T_g / r_g, F_p = T_g / r_bg;
+    # 0.3 %: 20 periods (27 ms) after 73 ms of a decaying start transient
+    f = contact["mesh_force_n"]
+    assert_allclose(f["tangential_mean"], 2200.0, rtol=3e-3)
+    assert_allclose(f["normal_mean"], 2341.19, rtol=3e-3)
+    assert f["min"] > 0 and f["max"] > f["normal_mean"]
+    c = contact["contact"]
+    assert abs(c["time_fraction_pairs"]["2"] - (c["contact_ratio"] - 1)) < 0.01
+    assert contact["floquet_multiplier"] is None  # not defined for the contact model
+    assert_allclose(contact["input_torque_nm"], 165.0 * 55 / 75, rtol=3e-3)
+    df = pd.read_parquet(out_file)
+    assert len(df) == 1000 and "pairs_in_contact" in df.columns
+    assert set(df["pairs_in_contact"].unique()) <= {1, 2}
+
+
+def test_contact_human_summary(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", "--model", "contact", "--duration", "0.06"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("contact model (time), 800 rpm, 165 N m")
+    assert "F_t 22" in text  # mean tangential force ~2208 N with friction
+
+
+@pytest.mark.parametrize(
+    ("toml", "message"),
+    [
+        ("mu_dynamic = 0.5\n", "mu_dynamic, mu_static must be"),
+        ("drive = 'belt'\n", "drive must be one of speed, torque"),
+        ("pitch_error_gear_m = [1e-6]\n", "pitch_error_gear_m must have 75 values"),
+        ("mux = 0.1\n", "unknown key(s) mux"),
+    ],
+)
+def test_contact_bad_parameters_exit_2(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, toml: str, message: str
+) -> None:
+    f = tmp_path / "bad.toml"
+    f.write_text(toml, encoding="utf-8")
+    rc = main(["simulate", "--model", "contact", "--duration", "0.06", "--params", str(f)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert message in err and len(err.strip().splitlines()) == 1
