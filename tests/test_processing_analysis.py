@@ -190,3 +190,14 @@ def test_analyze_command_missing_file_is_one_line_exit_2(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("gearbench analyze: error:")
     assert main(["analyze", str(tmp_path / "nope.mcap"), "--rpm-range", "100", "200"]) == 2
+
+
+def test_a_run_up_is_flagged_as_unsteady_and_tsa_skipped() -> None:
+    n = int(24 * FS)
+    t = np.arange(n) / FS
+    # Pinion 780 -> 820 rpm in 24 s: the mesh line sweeps 715 -> 752 Hz (148 bins of 0.25 Hz).
+    theta = 2 * np.pi * (13.0 * t + (0.6667 / 24.0) / 2 * t * t)
+    x = (20 * np.cos(ZP * theta))[None, :].astype(np.float32)
+    res = _analyze(x, 8192)
+    assert any("speed not steady" in w for w in res.warnings)
+    assert not any(f.startswith("fm4") for f in res.features["feature"])
