@@ -421,7 +421,9 @@ class _Analyzer:
             return
         parts = self._pending
         dtype = np.float32 if all(p.dtype == np.float32 for p in parts) else np.float64
-        x = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1, dtype=dtype)
+        x: NDArray[np.floating] = (
+            parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1, dtype=dtype)
+        )
         self._pending, self._pending_len = [], 0
         self._process(x)
 
@@ -461,8 +463,8 @@ class _Analyzer:
     ) -> None:
         if self.s.clip_levels_m_s2:
             lv = np.asarray(self.s.clip_levels_m_s2) * 0.999
-            for c in np.flatnonzero((hi >= lv) | (lo <= -lv)):  # rare: only then count
-                self.clipped[c] += int(np.count_nonzero(np.abs(x[c]) >= lv[c]))
+            for j in np.flatnonzero((hi >= lv) | (lo <= -lv)):  # rare: only then count
+                self.clipped[j] += int(np.count_nonzero(np.abs(x[j]) >= lv[j]))
             return
         # A flat top: the block's extreme value repeated (real clipping holds the rail).
         for c in range(self.nch):
