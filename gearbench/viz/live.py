@@ -101,6 +101,7 @@ class LiveView:
             else:
                 serve = True
         self.viewer: WebViewer | None = None
+        self._auto_served = bool(serve) and not chosen
         if serve:
             self.viewer = WebViewer().start()
             where = "no display: " if not has_display() and not chosen else ""
@@ -187,6 +188,13 @@ class LiveView:
                 close_recording(self.rec)
                 if self.viewer is not None:
                     self.viewer.stop()
+                    if self._auto_served:
+                        print(
+                            "gearbench: live view ended with the recording; to look at the run "
+                            "again: gearbench view REC --serve (or --save OUT.rrd)",
+                            file=self._out,
+                            flush=True,
+                        )
         return LiveStats(
             self.submitted,
             self.shown,
