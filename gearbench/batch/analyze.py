@@ -2,15 +2,15 @@
 
 The client lists the recordings, keys each by the BLAKE2b of its bytes, skips the keys already
 in the dataset and submits :func:`analyze_task` (path in, rows out) for the rest; a worker opens
-the recording itself with :class:`acquisition.replay.ReplaySource` and runs the same analysis as
-``gearbench analyze`` (:func:`gearbench.analysis.analyze_source`).
+the recording itself (:class:`acquisition.replay.ReplaySource` for its description) and runs the
+same analysis as ``gearbench analyze`` (:func:`gearbench.analysis.analyze_recording`).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -36,31 +36,79 @@ class AnalyzeOptions:
     Parameters
     ----------
     rpm : float or None
-        Nominal pinion speed (rpm) to search around; ``None``: the recording's metadata.
+        Nominal pinion speed (rpm) to search around; ``None``: each recording's metadata.
+    search_speed : bool
+        Ignore the recorded speed and estimate it over ``settings.rpm_range``.
     teeth_pinion, teeth_gear : int or None
-        Tooth numbers; ``None``: the recording's metadata.
+        Tooth numbers; ``None``: each recording's metadata.
+    settings : processing.analysis.AnalysisSettings or None
+        Analysis settings; ``None``: the defaults of ``gearbench analyze``.
     validate : bool
-        Also score each run against the model (adds the validation columns).
+        Also validate each run against the lumped model with
+        :func:`gearbench.pipeline.validate_recording` (adds :data:`VALIDATION_FIELDS`; needs the
+        default analysis options, which is what ``gearbench validate`` uses).
+    reports_dir : str or None
+        With ``validate``: where each run's validation report goes (``<reports_dir>/<key>/``).
+        Not part of the manifest (it does not change the rows).
     """
 
     rpm: float | None = None
+    search_speed: bool = False
     teeth_pinion: int | None = None
     teeth_gear: int | None = None
+    settings: Any = None
     validate: bool = False
+    reports_dir: str | None = None
 
     def __post_init__(self) -> None:
         if self.rpm is not None and not (np.isfinite(self.rpm) and self.rpm > 0):
             raise UsageError(f"rpm must be > 0, got {self.rpm!r}")
+        if self.rpm is not None and self.search_speed:
+            raise UsageError("give either rpm or search_speed, not both")
         for name in ("teeth_pinion", "teeth_gear"):
             z = getattr(self, name)
             if z is not None and (not isinstance(z, int) or isinstance(z, bool) or z < 1):
                 raise UsageError(f"{name} must be a positive integer, got {z!r}")
+        if self.validate:
+            custom = [
+                n
+                for n in ("rpm", "search_speed", "teeth_pinion", "teeth_gear", "settings")
+                if getattr(self, n) not in (None, False)
+            ]
+            if custom:
+                raise UsageError(
+                    "validate scores the default analysis (as gearbench validate does); "
+                    f"drop {', '.join(custom)} or run without validate"
+                )
+            if not self.reports_dir:
+                raise UsageError("validate needs reports_dir (where the run reports go)")
 
     def manifest(self) -> dict[str, Any]:
-        return {k: v for k, v in asdict(self).items() if v is not None}
+        """The options as plain JSON values (``settings`` as its full field table)."""
+        from models.serde import to_dict
+        from processing.analysis import AnalysisSettings
+
+        out: dict[str, Any] = {
+            "rpm": self.rpm,
+            "search_speed": self.search_speed,
+            "teeth_pinion": self.teeth_pinion,
+            "teeth_gear": self.teeth_gear,
+            "validate": self.validate,
+        }
+        out["settings"] = to_dict(self.settings or AnalysisSettings())
+        return out
 
 
-VALIDATION_FIELDS: tuple[pa.Field, ...] = ()
+VALIDATION_MODEL = "lumped"
+VALIDATION_FIELDS: tuple[pa.Field, ...] = (
+    pa.field("validation_model", pa.string()),  # the model scored against
+    pa.field("predicted_value", pa.float64()),  # its prediction of this row (null: not scored)
+    pa.field("abs_error", pa.float64()),  # predicted - measured, in unit
+    pa.field("allowed_error", pa.float64()),  # max(absolute, relative * |measured|)
+    pa.field("verdict", pa.string()),  # pass / fail; null for rows that are not scored
+    pa.field("run_verdict", pa.string()),  # the run's overall verdict (every row)
+    pa.field("report_html", pa.string()),  # the run's validation report
+)
 
 
 def extra_schema(options: AnalyzeOptions) -> pa.Schema:
@@ -110,17 +158,18 @@ def plan_jobs(
 def analyze_task(path: str, key: str, options: AnalyzeOptions) -> RunRows:
     """Analyse one recording (on a worker): its feature rows with run metadata columns."""
     from acquisition.replay import ReplaySource
+    from gearbench.analysis import analyze_recording
 
-    from gearbench.analysis import analyze_source
-
-    with ReplaySource(path) as src:
+    with ReplaySource(path) as src:  # the run's description; the analysis replays it itself
         stream, meta = src.stream, src.metadata
-        result = analyze_source(
-            src,
-            teeth_pinion=options.teeth_pinion,
-            teeth_gear=options.teeth_gear,
-            rpm=options.rpm,
-        )
+    result = analyze_recording(
+        path,
+        teeth_pinion=options.teeth_pinion,
+        teeth_gear=options.teeth_gear,
+        rpm=options.rpm,
+        settings=options.settings,
+        search_speed=options.search_speed,
+    )
     features = result.features
     sources = sorted(set(features["source"].astype(str)))
     if sources != [MEASURED_SOURCE]:
@@ -138,7 +187,7 @@ def analyze_task(path: str, key: str, options: AnalyzeOptions) -> RunRows:
         "teeth_pinion": int(options.teeth_pinion or pair.teeth_pinion),
         "teeth_gear": int(options.teeth_gear or pair.teeth_gear),
         "seed": meta.seed,
-        "duration_s": float(getattr(result, "duration_s", np.nan)),
+        "duration_s": float(result.duration_s),
         "fs_hz": float(stream.fs_hz),
         "recorded_with": meta.software_version,
         "analysed_with": __version__,
@@ -146,12 +195,36 @@ def analyze_task(path: str, key: str, options: AnalyzeOptions) -> RunRows:
     rows = pd.DataFrame({k: [v] * n for k, v in run.items()})
     for f in FEATURE_FIELDS:
         rows[f.name] = features[f.name].to_numpy()
+    if options.validate:
+        rows = _validation_columns(rows, path, key, options)
     return RunRows(
         source=MEASURED_SOURCE,
         fault=meta.fault,
         rows=rows,
         warnings=tuple(result.warnings),
     )
+
+
+def _validation_columns(
+    rows: pd.DataFrame, path: str, key: str, options: AnalyzeOptions
+) -> pd.DataFrame:
+    """Join the lumped-model score of the recording onto its measured rows."""
+    from gearbench.pipeline import validate_recording
+
+    assert options.reports_dir is not None  # checked by AnalyzeOptions
+    job = validate_recording(
+        path, models=(VALIDATION_MODEL,), out_dir=Path(options.reports_dir) / key
+    )
+    sc = job.score.to_frame()
+    sc = sc[sc["model"] == VALIDATION_MODEL].loc[
+        :, ["channel", "feature", "predicted", "abs_error", "allowed", "verdict"]
+    ]
+    sc = sc.rename(columns={"predicted": "predicted_value", "allowed": "allowed_error"})
+    out = rows.merge(sc, on=["channel", "feature"], how="left", validate="one_to_one")
+    out["validation_model"] = VALIDATION_MODEL
+    out["run_verdict"] = job.overall
+    out["report_html"] = str(Path(job.files["html"]).resolve())
+    return out
 
 
 def analyze_batch(

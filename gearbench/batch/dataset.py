@@ -157,7 +157,13 @@ def read_dataset(
     Rows come sorted by (``source``, ``start_time``, ``run_id``, ``channel``, ``feature``), so two
     datasets with the same content read back equal whatever order their runs finished in.
     """
-    table = open_dataset(root).to_table(columns=columns, filter=where)
+    dataset = open_dataset(root)
+    if not dataset.files:  # nothing written yet: the fixed columns, no rows
+        schema = pa.schema([*file_schema(), *PARTITION_SCHEMA])
+        empty = schema.empty_table()
+        table = empty.select(columns) if columns is not None else empty
+    else:
+        table = dataset.to_table(columns=columns, filter=where)
     df = table.to_pandas()
     order = [c for c in ("source", "start_time", "run_id", "channel", "feature") if c in df.columns]
     if order:

@@ -33,16 +33,56 @@ class InProcessExecutor(cf.Executor):
 
     The returned future is already done; a task's exception is stored in it (as a pool would)
     and re-raised by ``result()``. ``KeyboardInterrupt`` is not caught.
+
+    Each task runs with BLAS/OpenMP limited to ``blas_threads`` threads (threadpoolctl), the
+    setting Dask's nanny gives its workers (``OMP_NUM_THREADS=1`` ...): a multi-threaded BLAS
+    sums in another order, so without it in-process results would differ from the cluster's
+    in the last bits (seen: 3e-11 relative in the TSA indicators).
     """
+
+    def __init__(self, blas_threads: int | None = 1) -> None:
+        self._blas_threads = blas_threads
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> cf.Future[Any]:
         fut: cf.Future[Any] = cf.Future()
         fut.set_running_or_notify_cancel()
         try:
-            fut.set_result(fn(*args, **kwargs))
+            with _blas_threads(self._blas_threads):
+                result = fn(*args, **kwargs)
         except Exception as exc:
             fut.set_exception(exc)
+        else:
+            fut.set_result(result)
         return fut
+
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextmanager
+def _blas_threads(n: int | None) -> Iterator[None]:
+    """Limit loaded BLAS/OpenMP pools to ``n`` threads, and libraries loaded meanwhile too.
+
+    threadpoolctl changes the libraries already loaded; one that a task loads for the first
+    time (scipy's own OpenBLAS on the first ``import scipy.linalg``) reads the environment
+    variables instead, so they are set for the duration as well.
+    """
+    if n is None:
+        yield
+        return
+    from threadpoolctl import threadpool_limits
+
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: str(n) for k in _THREAD_VARS})
+    try:
+        with threadpool_limits(limits=n):
+            yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 @dataclass(frozen=True, slots=True)

@@ -24,18 +24,17 @@ from gearbench.errors import UsageError
 TrendAxis = Literal["time", "run", "speed"]
 TREND_AXES: tuple[str, ...] = ("time", "run", "speed")
 MAX_DEFAULT_FEATURES = 6
-# Preferred default panels when present: mesh frequency, overall level, first harmonic and
-# the classic condition indicators.
+# Preferred default panels when present: overall level, first mesh harmonic and the classic
+# condition indicators (feature names of processing.analysis).
 PREFERRED_FEATURES: tuple[str, ...] = (
-    "mesh_frequency",
     "velocity_rms",
     "harmonic_1_amplitude",
-    "fm0",
-    "fm4",
-    "na4",
-    "ser",
-    "kurtosis",
-    "crest_factor",
+    "ser_pinion",
+    "fm4_pinion",
+    "na4_pinion",
+    "accel_kurtosis",
+    "accel_crest_factor",
+    "mesh_frequency",
 )
 TREND_COLUMNS: tuple[str, ...] = (
     "run_number",
