@@ -34,7 +34,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from processing.condition import condition_indicators, tsa
+from processing.condition import condition_indicators, synchronous_integration, tsa
 from processing.errors import ProcessingError
 from processing.features import Feature, feature_table
 from processing.integration import TimeIntegrator
@@ -1053,6 +1053,18 @@ class _Analyzer:
             for key, val in ci.items():
                 metrics[f"{key}_{sh}"] = val
                 rows.append(Feature(name, f"{key}_{sh}", val, "1", how, "", res.n_revolutions))
+            band = (s.highpass_hz, s.alias_free_fraction * self.fs)
+            v_sync, d_sync = synchronous_integration(res.signal, f_sh, band_hz=band)
+            sync_how = (
+                f"omega arithmetic over the shaft orders of the {sh} TSA "
+                f"({res.n_revolutions} revolutions), orders in {band[0]:g}-{band[1]:g} Hz"
+            )
+            for key, val, unit in (
+                (f"velocity_sync_rms_{sh}", float(np.sqrt(np.mean(v_sync**2))), "m/s"),
+                (f"displacement_sync_pp_{sh}", float(np.ptp(d_sync)), "m"),
+            ):
+                metrics[key] = val
+                rows.append(Feature(name, key, val, unit, sync_how, "", res.n_revolutions, *band))
         return rows
 
 

@@ -166,3 +166,29 @@ def condition_indicators(
         "na4": float(p * np.sum(r_last**4) / var_avg**2) if var_avg > 0 else math.nan,
         "er": float(np.sqrt(np.mean((d - d.mean()) ** 2)) / rms_g) if rms_g > 0 else math.nan,
     }
+
+
+def synchronous_integration(
+    y: ArrayLike, shaft_hz: float, *, band_hz: tuple[float, float]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Velocity and displacement of one TSA revolution by omega arithmetic over shaft orders.
+
+    Order ``o`` of ``y`` (acceleration over one revolution) is a line at ``o * shaft_hz``; it is
+    divided by ``j w`` (velocity) and ``-w^2`` (displacement) when that frequency lies inside
+    ``band_hz``, dropped otherwise. The result is free of the non-synchronous noise the TSA
+    averaged out, so its peak-to-peak is the shaft-synchronous vibration the models predict.
+    """
+    arr = np.asarray(y, dtype=np.float64)
+    p = arr.shape[-1]
+    if not shaft_hz > 0:
+        raise ProcessingError(f"shaft_hz must be > 0, got {shaft_hz!r}")
+    lo, hi = band_hz
+    f = np.arange(p // 2 + 1) * shaft_hz
+    w = 2 * np.pi * f
+    keep = (f >= lo) & (f <= hi) & (f > 0)
+    inv = np.zeros(f.size, dtype=np.complex128)
+    inv[keep] = 1.0 / (1j * w[keep])
+    spec = scipy.fft.rfft(arr, axis=-1)
+    v = scipy.fft.irfft(spec * inv, n=p, axis=-1)
+    d = scipy.fft.irfft(spec * inv * inv, n=p, axis=-1)
+    return np.asarray(v), np.asarray(d)

@@ -87,6 +87,13 @@ def test_velocity_and_displacement_against_analytic_values() -> None:
     mesh_d = 20 / wm**2 * (half / math.tan(half)) ** 2
     d_pp = 2 * (4 / w1**2 + mesh_d * 1.1)
     assert ch.displacement_pp_um == pytest.approx(d_pp * 1e6, rel=0.01)
+    # Pinion-synchronous displacement from the TSA (omega arithmetic over orders): the mesh
+    # line and its +-f_p sidebands (all cosines in phase at t = 0), without the 100 Hz line
+    # (order 7.5: averaged out). p-p = 2 x the sum of the amplitudes to 0.02 %; TSA spline
+    # and frequency refinement: 0.5 %.
+    wp = 2 * np.pi * 800 / 60
+    sync = 2 * (20 / wm**2 + 1 / (wm + wp) ** 2 + 1 / (wm - wp) ** 2)
+    assert ch.metrics["displacement_sync_pp_pinion"] == pytest.approx(sync, rel=0.005)
     assert ch.velocity_rms_mm_s == pytest.approx(5.45, abs=0.01)
     assert ch.iso_zone == "D"  # class I: C/D boundary 4.5 mm/s
 
