@@ -208,3 +208,22 @@ def test_a_run_up_is_flagged_as_unsteady_and_tsa_skipped() -> None:
     res = _analyze(x, 8192)
     assert any("speed not steady" in w for w in res.warnings)
     assert not any(f.startswith("fm4") for f in res.features["feature"])
+
+
+def test_analyze_command_on_a_recording(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], two_channels: np.ndarray
+) -> None:
+    recording = pytest.importorskip("acquisition.recording")
+    path = tmp_path / "run.mcap"
+    recording.record(_source(two_channels), path)
+    assert main(["analyze", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    with _source(two_channels) as src:
+        direct = analyze_source(src).to_dict()
+    # The replay yields the same float32 samples: the same analysis, to rounding (1e-9).
+    assert doc["speed_rpm"] == pytest.approx(direct["speed_rpm"], rel=1e-9)
+    assert [c["name"] for c in doc["channels"]] == ["pinion_x", "pinion_y"]
+    assert doc["channels"][0]["harmonics"][0]["amplitude"] == pytest.approx(20.0, rel=0.005)
+    assert main(["analyze", str(path), "--sidebands", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "speed 800.0" in out and "pinion_x: mesh 733.33" in out and "h1+1p" in out
