@@ -1,0 +1,442 @@
+"""What a gearbench recording holds: topics, protobuf schemas, metadata records, and codecs.
+
+The layout is documented in ``docs/recording-format.md``. Messages are protobuf (proto3) so
+that Foxglove, Rerun's MCAP loader and the TypeScript MCAP library decode them with the schema
+stored in the file (a binary ``FileDescriptorSet`` built here at runtime with
+``google.protobuf.descriptor_pb2``).
+
+The sample payload is a packed ``repeated float``; its wire bytes are built from
+``ndarray.tobytes()`` and parsed with ``np.frombuffer`` (a per-element ``extend`` is ~70x
+slower). ``encode_sample_block`` gives exactly the bytes ``SerializeToString`` would (tested),
+and ``decode_sample_block`` accepts any valid encoding of the message (any field order,
+unknown fields skipped).
+
+Metadata records map strings to strings; every value here is JSON text, so floats round-trip
+exactly (``json`` writes ``repr``) and nested parameter dataclasses keep their structure.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import struct
+from dataclasses import dataclass
+from typing import Any, Final, NamedTuple
+
+import numpy as np
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from google.protobuf.message import DecodeError, Message
+from numpy.typing import NDArray
+
+from acquisition.contracts import RunMetadata, StreamDescription
+from acquisition.errors import RecordingFormatError
+from models.errors import ModelError
+from models.serde import from_dict, to_dict
+
+FORMAT_VERSION: Final = "1"
+PROFILE: Final = ""  # no MCAP profile: plain protobuf channels
+
+TOPIC_SAMPLES: Final = "/bench/accel"
+TOPIC_SUMMARY: Final = "/bench/summary"
+TOPIC_EVENTS: Final = "/events"
+
+SCHEMA_SAMPLES: Final = "gearbench.SampleBlock"
+SCHEMA_SUMMARY: Final = "gearbench.BlockSummary"
+SCHEMA_EVENT: Final = "gearbench.Event"
+
+META_STREAM: Final = "gearbench.stream"
+META_RUN: Final = "gearbench.run"
+META_RECORDER: Final = "gearbench.recorder"
+META_END: Final = "gearbench.end"
+
+EVENT_KINDS: Final = ("overload", "clipping", "gap", "out_of_order", "note", "stop")
+
+_F = descriptor_pb2.FieldDescriptorProto
+
+
+def _message(
+    fdp: descriptor_pb2.FileDescriptorProto, name: str, fields: list[tuple[str, int, int, bool]]
+) -> None:
+    msg = fdp.message_type.add(name=name)
+    for fname, number, ftype, repeated in fields:
+        msg.field.add(
+            name=fname,
+            number=number,
+            type=ftype,
+            label=_F.LABEL_REPEATED if repeated else _F.LABEL_OPTIONAL,
+        )
+
+
+@functools.cache
+def file_descriptor_set() -> bytes:
+    """The binary ``FileDescriptorSet`` of ``gearbench/recording.proto`` (all three messages).
+
+    Equivalent ``.proto`` text (proto3, so repeated scalars are packed)::
+
+        message SampleBlock {
+          uint64 first_sample = 1;   // index of the block's first sample since stream start
+          uint64 sequence = 2;       // block counter 0, 1, 2, ...
+          uint32 n_channels = 3;
+          uint32 n_samples = 4;
+          double fs_hz = 5;          // sample rate (Hz)
+          repeated float samples = 6;  // channel-major: samples[c * n_samples + i], m/s^2
+        }
+        message BlockSummary {
+          uint64 first_sample = 1; uint64 sequence = 2;
+          repeated float rms = 3;    // per channel, m/s^2
+          repeated float peak = 4;   // per channel, max |a|, m/s^2
+          double speed_rpm = 5; double load_torque_nm = 6;   // nominal operating point
+        }
+        message Event { int64 time_ns = 1; string kind = 2; string message = 3; }
+    """
+    fdp = descriptor_pb2.FileDescriptorProto(
+        name="gearbench/recording.proto", package="gearbench", syntax="proto3"
+    )
+    _message(
+        fdp,
+        "SampleBlock",
+        [
+            ("first_sample", 1, _F.TYPE_UINT64, False),
+            ("sequence", 2, _F.TYPE_UINT64, False),
+            ("n_channels", 3, _F.TYPE_UINT32, False),
+            ("n_samples", 4, _F.TYPE_UINT32, False),
+            ("fs_hz", 5, _F.TYPE_DOUBLE, False),
+            ("samples", 6, _F.TYPE_FLOAT, True),
+        ],
+    )
+    _message(
+        fdp,
+        "BlockSummary",
+        [
+            ("first_sample", 1, _F.TYPE_UINT64, False),
+            ("sequence", 2, _F.TYPE_UINT64, False),
+            ("rms", 3, _F.TYPE_FLOAT, True),
+            ("peak", 4, _F.TYPE_FLOAT, True),
+            ("speed_rpm", 5, _F.TYPE_DOUBLE, False),
+            ("load_torque_nm", 6, _F.TYPE_DOUBLE, False),
+        ],
+    )
+    _message(
+        fdp,
+        "Event",
+        [
+            ("time_ns", 1, _F.TYPE_INT64, False),
+            ("kind", 2, _F.TYPE_STRING, False),
+            ("message", 3, _F.TYPE_STRING, False),
+        ],
+    )
+    return descriptor_pb2.FileDescriptorSet(file=[fdp]).SerializeToString()
+
+
+@functools.cache
+def message_class(full_name: str) -> type[Message]:
+    """The generated protobuf class of ``full_name`` (a private pool: no global registration)."""
+    pool = descriptor_pool.DescriptorPool()
+    for fdp in descriptor_pb2.FileDescriptorSet.FromString(file_descriptor_set()).file:
+        pool.Add(fdp)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(full_name))
+
+
+# --- protobuf wire format, by hand for the hot path ----------------------------------------------
+
+
+def _varint(value: int) -> bytes:
+    if value < 0x80:
+        return _SMALL_VARINTS[value]
+    out = bytearray()
+    while value > 0x7F:
+        out.append((value & 0x7F) | 0x80)
+        value >>= 7
+    out.append(value)
+    return bytes(out)
+
+
+_SMALL_VARINTS = tuple(bytes((i,)) for i in range(0x80))
+
+
+def _read_varint(buf: bytes | memoryview, pos: int) -> tuple[int, int]:
+    result = 0
+    shift = 0
+    while True:
+        if pos >= len(buf) or shift > 63:
+            raise RecordingFormatError("protobuf varint runs past the end of the message")
+        b = buf[pos]
+        pos += 1
+        result |= (b & 0x7F) << shift
+        if b < 0x80:
+            return result, pos
+        shift += 7
+
+
+_DOUBLE = struct.Struct("<d")
+
+
+def _uint_field(number: int, value: int) -> bytes:
+    return _VARINT_TAGS[number] + _varint(value) if value else b""
+
+
+def _double_field(number: int, value: float) -> bytes:
+    # proto3 omits a field equal to its default; -0.0 is not the default (its bits differ)
+    if value == 0.0 and math.copysign(1.0, value) > 0:
+        return b""
+    return _FIXED64_TAGS[number] + _DOUBLE.pack(value)
+
+
+def _packed_float_header(number: int, n_bytes: int) -> bytes:
+    return _LEN_TAGS[number] + _varint(n_bytes) if n_bytes else b""
+
+
+# one-byte keys (field number << 3 | wire type) of fields 1..15
+_VARINT_TAGS = tuple(bytes(((n << 3) | 0,)) for n in range(16))
+_FIXED64_TAGS = tuple(bytes(((n << 3) | 1,)) for n in range(16))
+_LEN_TAGS = tuple(bytes(((n << 3) | 2,)) for n in range(16))
+
+
+def encode_sample_block(
+    first_sample: int, sequence: int, data: NDArray[np.float32], fs_hz: float
+) -> bytes:
+    """Wire bytes of a ``SampleBlock`` for ``data`` (n_channels, n_samples) float32."""
+    return _sample_block_tail(data.shape[0], data.shape[1], fs_hz).join(
+        (
+            _uint_field(1, first_sample) + _uint_field(2, sequence),
+            np.ascontiguousarray(data, dtype="<f4").data,
+        )
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _sample_block_tail(n_channels: int, n_samples: int, fs_hz: float) -> bytes:
+    """Fields 3..5 and the key and length of field 6: the same for every block of a shape."""
+    return b"".join(
+        (
+            _uint_field(3, n_channels),
+            _uint_field(4, n_samples),
+            _double_field(5, fs_hz),
+            _packed_float_header(6, 4 * n_channels * n_samples),
+        )
+    )
+
+
+class DecodedBlock(NamedTuple):
+    """A parsed ``SampleBlock``; ``data`` is a read-only view into the message bytes."""
+
+    first_sample: int
+    sequence: int
+    fs_hz: float
+    data: NDArray[np.float32]
+
+
+def _parse(buf: bytes | memoryview) -> dict[int, int | float | memoryview]:
+    """Fields of a flat proto3 message: number -> last varint / fixed64 / bytes value."""
+    view = memoryview(buf)
+    fields: dict[int, int | float | memoryview] = {}
+    pos = 0
+    end = len(view)
+    while pos < end:
+        key, pos = _read_varint(view, pos)
+        number, wire = key >> 3, key & 7
+        if wire == 0:
+            fields[number], pos = _read_varint(view, pos)
+        elif wire == 1:
+            if pos + 8 > end:
+                raise RecordingFormatError("protobuf fixed64 field runs past the end")
+            fields[number] = _DOUBLE.unpack_from(view, pos)[0]
+            pos += 8
+        elif wire == 2:
+            length, pos = _read_varint(view, pos)
+            if pos + length > end:
+                raise RecordingFormatError("protobuf length-delimited field runs past the end")
+            fields[number] = view[pos : pos + length]
+            pos += length
+        elif wire == 5:
+            pos += 4
+        else:
+            raise RecordingFormatError(f"protobuf wire type {wire} is not valid here")
+    return fields
+
+
+def _int(fields: dict[int, int | float | memoryview], number: int) -> int:
+    value = fields.get(number, 0)
+    if not isinstance(value, int):
+        raise RecordingFormatError(f"protobuf field {number} should be an integer (varint)")
+    return value
+
+
+def decode_sample_block(buf: bytes | memoryview) -> DecodedBlock:
+    """Parse a ``SampleBlock``; raise :class:`RecordingFormatError` if it is inconsistent.
+
+    The replay hot path: one loop over the fields with one-byte keys and values inlined (the
+    generic :func:`_parse` costs twice as much). A known field with an unexpected wire type is
+    skipped like an unknown field.
+    """
+    view = memoryview(buf)
+    end = len(view)
+    pos = 0
+    ints = [0, 0, 0, 0, 0]  # fields 1..4 (index 0 unused)
+    fs_hz = 0.0
+    samples = None
+    while pos < end:
+        key = view[pos]
+        if key < 0x80:
+            pos += 1
+        else:
+            key, pos = _read_varint(view, pos)
+        number = key >> 3
+        wire = key & 7
+        if wire == 0:
+            value = view[pos] if pos < end else 0x80
+            if value < 0x80:
+                pos += 1
+            else:
+                value, pos = _read_varint(view, pos)
+            if 1 <= number <= 4:
+                ints[number] = value
+        elif wire == 2:
+            length, pos = _read_varint(view, pos)
+            if pos + length > end:
+                raise RecordingFormatError("protobuf length-delimited field runs past the end")
+            if number == 6:
+                samples = view[pos : pos + length]
+            pos += length
+        elif wire == 1:
+            if pos + 8 > end:
+                raise RecordingFormatError("protobuf fixed64 field runs past the end")
+            if number == 5:
+                fs_hz = _DOUBLE.unpack_from(view, pos)[0]
+            pos += 8
+        elif wire == 5:
+            pos += 4
+        else:
+            raise RecordingFormatError(f"protobuf wire type {wire} is not valid here")
+    n_ch, n_s = ints[3], ints[4]
+    size = 0 if samples is None else len(samples)
+    if samples is None or size == 0 or size != 4 * n_ch * n_s:
+        raise RecordingFormatError(
+            f"sample block holds {size} sample bytes, expected 4 * n_channels ({n_ch}) * "
+            f"n_samples ({n_s}) > 0"
+        )
+    data = np.frombuffer(samples, dtype="<f4").reshape(n_ch, n_s)
+    return DecodedBlock(ints[1], ints[2], fs_hz, data)
+
+
+class BlockSummaryEncoder:
+    """Wire bytes of ``BlockSummary`` messages of one stream (the constant parts cached)."""
+
+    def __init__(self, n_channels: int, speed_rpm: float, load_torque_nm: float) -> None:
+        self._head = _packed_float_header(3, 4 * n_channels)
+        self._mid = _packed_float_header(4, 4 * n_channels)
+        self._tail = _double_field(5, speed_rpm) + _double_field(6, load_torque_nm)
+
+    def __call__(
+        self,
+        first_sample: int,
+        sequence: int,
+        rms: NDArray[np.float32],
+        peak: NDArray[np.float32],
+    ) -> bytes:
+        return b"".join(
+            (
+                _uint_field(1, first_sample),
+                _uint_field(2, sequence),
+                self._head,
+                np.ascontiguousarray(rms, dtype="<f4").tobytes(),
+                self._mid,
+                np.ascontiguousarray(peak, dtype="<f4").tobytes(),
+                self._tail,
+            )
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class DecodedSummary:
+    first_sample: int
+    sequence: int
+    rms: NDArray[np.float32]
+    peak: NDArray[np.float32]
+
+
+def decode_block_summary(buf: bytes | memoryview) -> DecodedSummary:
+    f = _parse(buf)
+    arrays = []
+    for number in (3, 4):
+        raw = f.get(number, memoryview(b""))
+        if not isinstance(raw, memoryview) or len(raw) % 4:
+            raise RecordingFormatError(f"block summary field {number} is not packed floats")
+        arrays.append(np.frombuffer(raw, dtype="<f4"))
+    return DecodedSummary(
+        first_sample=_int(f, 1),
+        sequence=_int(f, 2),
+        rms=arrays[0],
+        peak=arrays[1],
+    )
+
+
+def encode_event(time_ns: int, kind: str, message: str) -> bytes:
+    cls = message_class(SCHEMA_EVENT)
+    return cls(time_ns=time_ns, kind=kind, message=message).SerializeToString()  # type: ignore[call-arg]
+
+
+def decode_event(buf: bytes | memoryview) -> tuple[int, str, str]:
+    """(time_ns, kind, message) of an ``Event``."""
+    cls = message_class(SCHEMA_EVENT)
+    try:
+        msg: Any = cls.FromString(bytes(buf))
+    except DecodeError as exc:
+        raise RecordingFormatError(f"event message is not a valid {SCHEMA_EVENT}: {exc}") from None
+    return int(msg.time_ns), str(msg.kind), str(msg.message)
+
+
+# --- metadata records -------------------------------------------------------------------------
+
+
+def dump_record(fields: dict[str, Any]) -> dict[str, str]:
+    """A metadata record: every value as JSON text."""
+    return {k: json.dumps(v, allow_nan=False) for k, v in fields.items()}
+
+
+def load_record(name: str, record: dict[str, str]) -> dict[str, Any]:
+    """The JSON values of a metadata record; a value that is not JSON is a format error."""
+    out: dict[str, Any] = {}
+    for key, text in record.items():
+        try:
+            out[key] = json.loads(text)
+        except ValueError:
+            raise RecordingFormatError(
+                f"metadata record {name!r}: value of {key!r} is not JSON: {text[:40]!r}"
+            ) from None
+    return out
+
+
+def stream_record(stream: StreamDescription) -> dict[str, str]:
+    return dump_record({"format_version": FORMAT_VERSION, **to_dict(stream)})
+
+
+def run_record(metadata: RunMetadata) -> dict[str, str]:
+    return dump_record(to_dict(metadata))
+
+
+def _build(cls: type[Any], name: str, record: dict[str, str], skip: tuple[str, ...] = ()) -> Any:
+    values = {k: v for k, v in load_record(name, record).items() if k not in skip}
+    try:
+        return from_dict(cls, values, where=name)
+    except (ModelError, ValueError, TypeError, KeyError) as exc:
+        raise RecordingFormatError(f"metadata record {name!r} is not valid: {exc}") from None
+
+
+def parse_stream_record(record: dict[str, str]) -> StreamDescription:
+    version = load_record(META_STREAM, record).get("format_version")
+    if version != FORMAT_VERSION:
+        raise RecordingFormatError(
+            f"recording format version {version!r} is not supported (this gearbench reads "
+            f"{FORMAT_VERSION!r})"
+        )
+    stream: StreamDescription = _build(
+        StreamDescription, META_STREAM, record, skip=("format_version",)
+    )
+    return stream
+
+
+def parse_run_record(record: dict[str, str]) -> RunMetadata:
+    run: RunMetadata = _build(RunMetadata, META_RUN, record)
+    return run

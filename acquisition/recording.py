@@ -1,0 +1,681 @@
+"""Recording a stream of blocks into an MCAP file: :class:`Recorder` and :func:`record`.
+
+The file is standard MCAP written with the ``mcap`` library: chunked, zstd-compressed, indexed,
+with a summary. ``docs/recording-format.md`` describes the layout; :mod:`acquisition.mcap_schema`
+holds the schemas and codecs, :mod:`acquisition.replay` reads recordings back.
+
+Crash safety
+    Chunks are closed and handed to the operating system (``Writer.flush``) whenever the open
+    chunk holds ``flush_interval_s`` of signal or ``flush_interval_s`` of wall time has passed,
+    so a recorder killed with SIGKILL loses at most the open chunk: less than
+    ``flush_interval_s`` (default 0.5 s) of data plus the block being written. :func:`record`
+    turns SIGINT and SIGTERM into a clean stop: the file gets its summary and is valid.
+    A failed write (disk full, I/O error) raises :class:`RecordingIOError`; what was already
+    written stays readable by streaming (``gearbench recover``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as dt
+import math
+import os
+import signal
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from fractions import Fraction
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from types import FrameType, TracebackType
+from typing import IO, Any
+
+import numpy as np
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType, Writer
+
+from acquisition import mcap_schema as ms
+from acquisition.contracts import Block, RunMetadata, StreamDescription
+from acquisition.errors import ConfigurationError, RecordingIOError
+from acquisition.source import Source
+
+StrPath = str | os.PathLike[str]
+
+
+def software_version(dist: str = "gearbench") -> str:
+    """Installed version of distribution ``dist`` (``"unknown"`` when it is not installed)."""
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return "unknown"
+
+
+class SampleClock:
+    """``stream.sample_time_ns`` with the rational rate computed once (the hot path of I/O).
+
+    Gives exactly ``StreamDescription.sample_time_ns`` (same formula: start + round-half-up of
+    index * 1e9 / fs in integers); tested against it.
+    """
+
+    __slots__ = ("_den", "_num", "_start")
+
+    def __init__(self, stream: StreamDescription) -> None:
+        rate = Fraction(stream.fs_hz).limit_denominator(10**9)
+        self._num = rate.numerator
+        self._den = rate.denominator
+        self._start = stream.start_time_ns
+
+    def __call__(self, index: int) -> int:
+        return self._start + (2 * index * 10**9 * self._den + self._num) // (2 * self._num)
+
+
+@dataclass(frozen=True, slots=True)
+class Gap:
+    """Blocks missing from a stream, found by sequence number and first-sample index.
+
+    Attributes
+    ----------
+    start_sample : int
+        First missing sample (the sample the stream should have continued with).
+    n_samples : int
+        Number of missing samples (0 when only sequence numbers jumped).
+    after_sequence : int
+        Sequence number of the last block before the gap (-1 at stream start).
+    n_blocks : int
+        Number of missing sequence numbers.
+    """
+
+    start_sample: int
+    n_samples: int
+    after_sequence: int
+    n_blocks: int
+
+    def describe(self, fs_hz: float) -> str:
+        return (
+            f"gap of {self.n_blocks} block(s), {self.n_samples} samples "
+            f"({self.n_samples / fs_hz:.4g} s) at {self.start_sample / fs_hz:.4g} s "
+            f"(after block {self.after_sequence})"
+        )
+
+
+class Continuity:
+    """Checks that blocks follow each other: reports gaps and out-of-order blocks.
+
+    ``check(first_sample, sequence, n_samples)`` returns ``"ok"``, ``"gap"`` (the block is
+    after missing blocks; appended to :attr:`gaps`) or ``"out_of_order"`` (the block starts
+    before the end of the previous one: a duplicate or reordered block; its sequence number is
+    appended to :attr:`out_of_order`).
+    """
+
+    def __init__(self, first_sample: int = 0, sequence: int = 0) -> None:
+        self.expected_sample = first_sample
+        self.expected_sequence = sequence
+        self.gaps: list[Gap] = []
+        self.out_of_order: list[int] = []
+
+    def check(self, first_sample: int, sequence: int, n_samples: int) -> str:
+        if first_sample < self.expected_sample or (
+            first_sample == self.expected_sample and sequence < self.expected_sequence
+        ):
+            self.out_of_order.append(sequence)
+            return "out_of_order"
+        verdict = "ok"
+        if first_sample > self.expected_sample or sequence > self.expected_sequence:
+            self.gaps.append(
+                Gap(
+                    start_sample=self.expected_sample,
+                    n_samples=first_sample - self.expected_sample,
+                    after_sequence=self.expected_sequence - 1,
+                    n_blocks=max(sequence - self.expected_sequence, 0),
+                )
+            )
+            verdict = "gap"
+        self.expected_sample = first_sample + n_samples
+        self.expected_sequence = sequence + 1
+        return verdict
+
+
+@dataclass(frozen=True, slots=True)
+class RecordedEvent:
+    """Something that happened during a run (overload, clipping, gap, ...), at ``time_ns``."""
+
+    kind: str
+    message: str
+    time_ns: int
+
+
+def _utc_iso(ns: int) -> str:
+    return dt.datetime.fromtimestamp(ns / 1e9, tz=dt.UTC).isoformat(timespec="milliseconds")
+
+
+class Recorder:
+    """Writes one stream into an MCAP recording (a context manager).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        Output file; parent folders are created. An existing file is an error unless
+        ``overwrite``.
+    stream : StreamDescription
+        What the blocks will be (rate, channels, device, start time).
+    metadata : RunMetadata
+        The run (operating point, gear pair, fault, seed, ...), stored as given.
+    overwrite : bool
+        Replace an existing file.
+    flush_interval_s : float
+        Close the open chunk when it holds this much signal (s) or this much wall time (s) has
+        passed since the last flush; bounds the loss on SIGKILL. > 0.
+    chunk_size : int
+        Upper bound of a chunk (bytes, uncompressed), passed to ``mcap.writer.Writer``.
+    attachments : mapping of str to bytes, optional
+        Files stored with the recording (e.g. the generator's parameter file).
+
+    Notes
+    -----
+    ``write`` checks each block against the stream (channels, start time from first_sample)
+    and records gaps and out-of-order blocks as ``gap`` / ``out_of_order`` events; it never
+    reorders or drops data. Leaving the ``with`` block finishes the file (summary, indexes,
+    a ``gearbench.end`` metadata record); after a failed write the file is closed as it is.
+    """
+
+    def __init__(
+        self,
+        path: StrPath,
+        stream: StreamDescription,
+        metadata: RunMetadata,
+        *,
+        overwrite: bool = False,
+        flush_interval_s: float = 0.5,
+        chunk_size: int = 1 << 20,
+        attachments: Mapping[str, bytes] | None = None,
+    ) -> None:
+        if not (math.isfinite(flush_interval_s) and flush_interval_s > 0):
+            raise ConfigurationError(f"flush_interval_s must be > 0, got {flush_interval_s!r}")
+        if chunk_size < 1024:
+            raise ConfigurationError(f"chunk_size must be >= 1024 bytes, got {chunk_size!r}")
+        self.path = Path(path)
+        self.stream = stream
+        self.metadata = metadata
+        self._clock = SampleClock(stream)
+        self._flush_samples = max(1, math.ceil(flush_interval_s * stream.fs_hz))
+        self._flush_wall_s = flush_interval_s
+        self._chunk_size = chunk_size
+        self._continuity = Continuity()
+        self._pending: list[tuple[Block, int]] = []  # blocks whose summary is not written yet
+        self._summary_encoder = ms.BlockSummaryEncoder(
+            stream.n_channels,
+            metadata.operating_point.speed_rpm,
+            metadata.operating_point.load_torque_nm,
+        )
+        self._first_sample = 0
+        self._n_blocks = 0
+        self._n_samples = 0
+        self._n_events = 0
+        self._unflushed_samples = 0
+        self._flushed_blocks = 0
+        self._flushed_samples = 0
+        self._last_flush = time.monotonic()
+        self._closed = False
+        self._failed: OSError | None = None
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RecordingIOError(
+                f"cannot create recording {self.path}: cannot make folder {self.path.parent} "
+                f"({exc.strerror or exc})"
+            ) from None
+        try:
+            self._file: IO[bytes] = open(self.path, "wb" if overwrite else "xb")  # noqa: SIM115
+        except FileExistsError:
+            raise RecordingIOError(
+                f"{self.path} exists; choose another name or overwrite it (--force)"
+            ) from None
+        except OSError as exc:
+            raise RecordingIOError(
+                f"cannot create recording {self.path}: {exc.strerror or exc}"
+            ) from None
+        self._guard(self._start, attachments or {})
+
+    # --- writing ----------------------------------------------------------------------------
+    def _start(self, attachments: Mapping[str, bytes]) -> None:
+        w = Writer(self._file, chunk_size=self._chunk_size, compression=CompressionType.ZSTD)
+        self._writer = w
+        version_ = software_version()
+        w.start(profile=ms.PROFILE, library=f"gearbench {version_}")
+        fds = ms.file_descriptor_set()
+        names = ",".join(self.stream.channel_names)
+        ids = {
+            name: w.register_schema(name, SchemaEncoding.Protobuf, fds)
+            for name in (ms.SCHEMA_SAMPLES, ms.SCHEMA_SUMMARY, ms.SCHEMA_EVENT)
+        }
+        self._ch_samples = w.register_channel(
+            ms.TOPIC_SAMPLES,
+            MessageEncoding.Protobuf,
+            ids[ms.SCHEMA_SAMPLES],
+            {
+                "fs_hz": repr(self.stream.fs_hz),
+                "channel_names": names,
+                "unit": "m/s^2",
+                "layout": "samples[c * n_samples + i], channel-major",
+            },
+        )
+        self._ch_summary = w.register_channel(
+            ms.TOPIC_SUMMARY,
+            MessageEncoding.Protobuf,
+            ids[ms.SCHEMA_SUMMARY],
+            {"channel_names": names, "unit": "m/s^2"},
+        )
+        self._ch_events = w.register_channel(
+            ms.TOPIC_EVENTS, MessageEncoding.Protobuf, ids[ms.SCHEMA_EVENT]
+        )
+        now = time.time_ns()
+        w.add_metadata(ms.META_STREAM, ms.stream_record(self.stream))
+        w.add_metadata(ms.META_RUN, ms.run_record(self.metadata))
+        w.add_metadata(
+            ms.META_RECORDER,
+            ms.dump_record(
+                {
+                    "software": "gearbench",
+                    "software_version": version_,
+                    "mcap_version": software_version("mcap"),
+                    "created_ns": now,
+                    "created_utc": _utc_iso(now),
+                    "host": socket.gethostname(),
+                    "flush_interval_s": self._flush_wall_s,
+                }
+            ),
+        )
+        for name, data in attachments.items():
+            w.add_attachment(now, now, name, "application/octet-stream", bytes(data))
+        self._file.flush()
+
+    def _guard(self, fn: Callable[..., None], *args: Any) -> None:
+        """Run a write step; an OS error closes the file as it is and raises RecordingIOError."""
+        if self._failed is not None:
+            raise RecordingIOError(f"recording {self.path} already failed: {self._failed}")
+        if self._closed:
+            raise RecordingIOError(f"recording {self.path} is already finished")
+        try:
+            fn(*args)
+        except OSError as exc:
+            self._failed = exc
+            self._closed = True
+            with contextlib.suppress(OSError):
+                self._file.close()
+            if self._flushed_blocks:
+                secs = self._flushed_samples / self.stream.fs_hz
+                kept = (
+                    f"the {self._flushed_blocks} blocks ({secs:.3g} s) written before are "
+                    f"readable: 'gearbench recover {self.path} OUT.mcap'"
+                )
+            else:
+                kept = "no block had been written"
+            raise RecordingIOError(
+                f"writing {self.path} failed: {exc.strerror or exc}; {kept}"
+            ) from None
+
+    def write(self, block: Block) -> None:
+        """Append ``block`` (and its summary message)."""
+        if block.n_channels != self.stream.n_channels:
+            raise ConfigurationError(
+                f"block has {block.n_channels} channels, the stream describes "
+                f"{self.stream.n_channels}"
+            )
+        log_time = self._clock(block.first_sample)
+        if block.start_time_ns != log_time:
+            raise ConfigurationError(
+                f"block {block.sequence} starts at {block.start_time_ns} ns, but its "
+                f"first_sample {block.first_sample} is at {log_time} ns in this stream"
+            )
+        self._guard(self._write, block, log_time)
+
+    def _write(self, block: Block, log_time: int) -> None:
+        if self._n_blocks == 0:
+            self._first_sample = block.first_sample
+            self._continuity = Continuity(block.first_sample, block.sequence)
+        verdict = self._continuity.check(block.first_sample, block.sequence, block.n_samples)
+        if verdict == "gap":
+            gap = self._continuity.gaps[-1]
+            self._event("gap", gap.describe(self.stream.fs_hz), log_time)
+        elif verdict == "out_of_order":
+            self._event(
+                "out_of_order",
+                f"block {block.sequence} (first sample {block.first_sample}) arrived after "
+                f"sample {self._continuity.expected_sample}",
+                log_time,
+            )
+        seq = block.sequence
+        self._writer.add_message(
+            self._ch_samples,
+            log_time=log_time,
+            publish_time=log_time,
+            sequence=seq & 0xFFFFFFFF,
+            data=ms.encode_sample_block(block.first_sample, seq, block.data, self.stream.fs_hz),
+        )
+        self._pending.append((block, log_time))
+        self._n_blocks += 1
+        if verdict != "out_of_order":  # a replay skips it
+            self._n_samples += block.n_samples
+        self._unflushed_samples += block.n_samples
+        now = time.monotonic()
+        if (
+            self._unflushed_samples >= self._flush_samples
+            or now - self._last_flush >= self._flush_wall_s
+        ):
+            self._flush(now)
+
+    def _write_summaries(self) -> None:
+        """The summary messages of the blocks since the last flush, computed in one go.
+
+        RMS and peak per channel and block in a few numpy calls over all pending blocks
+        (numpy's per-call overhead dominates at 4 x 1024 samples; per block it cost 3x more).
+        """
+        pending = self._pending
+        if not pending:
+            return
+        n = pending[0][0].n_samples
+        if all(b.n_samples == n for b, _ in pending):
+            cat = (
+                pending[0][0].data[:, None, :]
+                if len(pending) == 1
+                else np.stack([b.data for b, _ in pending], axis=1)
+            )  # (n_channels, n_blocks, n)
+            c64 = cat.astype(np.float64)  # squares of large float32 values overflow float32
+            rms = np.sqrt(np.einsum("ijk,ijk->ji", c64, c64) / n).astype(np.float32)
+            peak = np.abs(cat).max(axis=2).T
+        else:
+            rms = np.array(
+                [np.sqrt(np.mean(np.square(b.data, dtype=np.float64), axis=1)) for b, _ in pending]
+            ).astype(np.float32)
+            peak = np.array([np.abs(b.data).max(axis=1) for b, _ in pending])
+        enc = self._summary_encoder
+        for (block, log_time), r, p in zip(pending, rms, peak, strict=True):
+            self._writer.add_message(
+                self._ch_summary,
+                log_time=log_time,
+                publish_time=log_time,
+                sequence=block.sequence & 0xFFFFFFFF,
+                data=enc(block.first_sample, block.sequence, r, p),
+            )
+        pending.clear()
+
+    def _flush(self, now: float) -> None:
+        self._write_summaries()
+        self._writer.flush()
+        self._unflushed_samples = 0
+        self._last_flush = now
+        self._flushed_blocks = self._n_blocks
+        self._flushed_samples = self._n_samples
+
+    def event(self, kind: str, message: str, time_ns: int) -> None:
+        """Record an event (``kind`` one of ``mcap_schema.EVENT_KINDS``) at ``time_ns``."""
+        if kind not in ms.EVENT_KINDS:
+            raise ConfigurationError(
+                f"event kind must be one of {', '.join(ms.EVENT_KINDS)}, got {kind!r}"
+            )
+        if not isinstance(time_ns, int) or time_ns < 0:
+            raise ConfigurationError(f"event time_ns must be an integer >= 0, got {time_ns!r}")
+        self._guard(self._event, kind, message, time_ns)
+
+    def _event(self, kind: str, message: str, time_ns: int) -> None:
+        self._writer.add_message(
+            self._ch_events,
+            log_time=time_ns,
+            publish_time=time_ns,
+            sequence=self._n_events & 0xFFFFFFFF,
+            data=ms.encode_event(time_ns, kind, message),
+        )
+        self._n_events += 1
+
+    # --- finishing ----------------------------------------------------------------------------
+    @property
+    def n_blocks(self) -> int:
+        return self._n_blocks
+
+    @property
+    def n_samples(self) -> int:
+        """Samples per channel a replay yields (out-of-order blocks are not counted)."""
+        return self._n_samples
+
+    @property
+    def n_events(self) -> int:
+        return self._n_events
+
+    @property
+    def gaps(self) -> tuple[Gap, ...]:
+        return tuple(self._continuity.gaps)
+
+    @property
+    def out_of_order(self) -> tuple[int, ...]:
+        return tuple(self._continuity.out_of_order)
+
+    @property
+    def failed(self) -> bool:
+        return self._failed is not None
+
+    def finish(self, stop_reason: str = "complete") -> None:
+        """Write the end record, the summary and the footer, and close the file."""
+        if self._closed:
+            return
+        self._guard(self._finish, stop_reason)
+
+    def _finish(self, stop_reason: str) -> None:
+        self._write_summaries()
+        now = time.time_ns()
+        self._writer.add_metadata(
+            ms.META_END,
+            ms.dump_record(
+                {
+                    "n_blocks": self._n_blocks,
+                    "n_samples": self._n_samples,
+                    "first_sample": self._first_sample,
+                    "end_sample": self._continuity.expected_sample,
+                    "gaps": [
+                        [g.start_sample, g.n_samples, g.after_sequence, g.n_blocks]
+                        for g in self._continuity.gaps
+                    ],
+                    "out_of_order": list(self._continuity.out_of_order),
+                    "n_events": self._n_events,
+                    "stop_reason": stop_reason,
+                    "finished_ns": now,
+                    "finished_utc": _utc_iso(now),
+                }
+            ),
+        )
+        self._writer.finish()
+        self._file.close()
+        self._closed = True
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self._closed:
+            return
+        if exc_type is None:
+            reason = "complete"
+        elif issubclass(exc_type, KeyboardInterrupt):
+            reason = "interrupted"
+        else:
+            reason = f"error: {exc_type.__name__}"
+        if exc_type is None:
+            self.finish(reason)
+        else:  # keep the original exception; a failing finish must not hide it
+            with contextlib.suppress(RecordingIOError):
+                self.finish(reason)
+
+
+@dataclass(frozen=True, slots=True)
+class RecordingSummary:
+    """What :func:`record` wrote."""
+
+    path: Path
+    n_blocks: int
+    n_samples: int
+    duration_s: float
+    size_bytes: int
+    n_events: int
+    gaps: tuple[Gap, ...]
+    stop_reason: str
+    elapsed_s: float
+    channel_names: tuple[str, ...] = field(default=())
+
+    @property
+    def speed_x_realtime(self) -> float:
+        return self.duration_s / self.elapsed_s if self.elapsed_s > 0 else math.inf
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "path": str(self.path),
+            "n_blocks": self.n_blocks,
+            "n_samples": self.n_samples,
+            "duration_s": self.duration_s,
+            "size_bytes": self.size_bytes,
+            "n_events": self.n_events,
+            "n_gaps": len(self.gaps),
+            "stop_reason": self.stop_reason,
+            "elapsed_s": self.elapsed_s,
+            "speed_x_realtime": self.speed_x_realtime,
+            "channel_names": list(self.channel_names),
+        }
+
+
+class _StopSignals:
+    """While active (main thread only), SIGINT and SIGTERM set ``reason`` instead of killing.
+
+    A second SIGINT raises KeyboardInterrupt, for a source that hangs.
+    """
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+        self._old: dict[int, Any] = {}
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.reason is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.reason = signal.Signals(signum).name
+
+    @contextlib.contextmanager
+    def active(self) -> Iterator[_StopSignals]:
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handle)
+        try:
+            yield self
+        finally:
+            for signum, old in self._old.items():
+                signal.signal(signum, old)
+
+
+def _event_fields(ev: Any) -> tuple[str, str, int]:
+    """(kind, message, time_ns) of a source event (an object with those attributes)."""
+    try:
+        return str(ev.kind), str(ev.message), int(ev.time_ns)
+    except AttributeError as exc:
+        raise ConfigurationError(
+            f"source event {ev!r} lacks kind, message or time_ns: {exc}"
+        ) from None
+
+
+def record(
+    source: Source,
+    path: StrPath,
+    *,
+    progress: bool = False,
+    on_block: Callable[[Block], None] | None = None,
+    overwrite: bool = False,
+    flush_interval_s: float = 0.5,
+    attachments: Mapping[str, bytes] | None = None,
+    total_samples: int | None = None,
+    metadata: RunMetadata | None = None,
+) -> RecordingSummary:
+    """Record every block of ``source`` into ``path``; return what was written.
+
+    Parameters
+    ----------
+    source : Source
+        Any source; its ``events`` (if it has them: objects with ``kind``, ``message`` and
+        ``time_ns``) are written to the events channel as they appear.
+    path : str or PathLike
+        Output MCAP file.
+    progress : bool
+        Show a tqdm progress bar on stderr (only when stderr is a terminal).
+    on_block : callable, optional
+        Called with each block after it was written (e.g. a live view's ``submit``).
+    overwrite, flush_interval_s, attachments
+        Passed to :class:`Recorder`.
+    total_samples : int, optional
+        Expected length, for the progress bar.
+    metadata : RunMetadata, optional
+        Stored instead of ``source.metadata`` (e.g. with the operator's note).
+
+    Notes
+    -----
+    SIGINT or SIGTERM during the recording (main thread) stops after the current block and
+    finishes the file; ``stop_reason`` is then ``"SIGINT"`` / ``"SIGTERM"``.
+    """
+    t0 = time.perf_counter()
+    stops = _StopSignals()
+    bar = None
+    with stops.active(), source as src:
+        stream = src.stream
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(
+                total=total_samples / stream.fs_hz if total_samples else None,
+                unit="s",
+                unit_scale=True,
+                desc=f"recording {Path(path).name}",
+                disable=None,
+                leave=False,
+            )
+        seen_events = 0
+        with Recorder(
+            path,
+            stream,
+            src.metadata if metadata is None else metadata,
+            overwrite=overwrite,
+            flush_interval_s=flush_interval_s,
+            attachments=attachments,
+        ) as rec:
+            try:
+                for block in src.blocks():
+                    rec.write(block)
+                    events = getattr(src, "events", None)
+                    if events and len(events) > seen_events:
+                        for ev in list(events)[seen_events:]:
+                            rec.event(*_event_fields(ev))
+                        seen_events = len(events)
+                    if on_block is not None:
+                        on_block(block)
+                    if bar is not None:
+                        bar.update(block.n_samples / stream.fs_hz)
+                    if stops.reason is not None:
+                        break
+            finally:
+                if bar is not None:
+                    bar.close()
+            rec.finish(stops.reason or "complete")
+    size = Path(path).stat().st_size if Path(path).is_file() else 0
+    return RecordingSummary(
+        path=Path(path),
+        n_blocks=rec.n_blocks,
+        n_samples=rec.n_samples,
+        duration_s=rec.n_samples / stream.fs_hz,
+        size_bytes=size,
+        n_events=rec.n_events,
+        gaps=rec.gaps,
+        stop_reason=stops.reason or "complete",
+        elapsed_s=time.perf_counter() - t0,
+        channel_names=stream.channel_names,
+    )

@@ -1,0 +1,123 @@
+"""``gearbench info REC``: what a recording holds (channels, rate, duration, gaps, metadata)."""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import math
+from pathlib import Path
+from typing import Any
+
+from gearbench.cli.output import add_json_flag, print_json
+
+NAME = "info"
+HELP = "describe a recording: channels, rate, duration, blocks, gaps, events, run metadata, size"
+ORDER = 11
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recording", type=Path, metavar="REC", help="MCAP recording")
+    parser.add_argument(
+        "--verify",
+        action="store_true",
+        help="read and CRC-check every block instead of trusting the summary (slower)",
+    )
+    add_json_flag(parser)
+
+
+def truncated_error(info: Any) -> Exception:
+    """The one-line error for a recording without footer (the recorder did not finish)."""
+    from acquisition.errors import RecordingFormatError
+
+    scan = info.scan
+    return RecordingFormatError(
+        f"{info.path} is truncated (no footer: the recorder did not finish); "
+        f"{info.n_blocks} blocks ({info.duration_s:.3f} s) are readable in "
+        f"{scan.bytes_read} of {scan.bytes_total} bytes; rewrite it as a valid file with "
+        f"'gearbench recover {info.path} OUT.mcap'"
+    )
+
+
+def _utc(ns: int) -> str:
+    return dt.datetime.fromtimestamp(ns / 1e9, tz=dt.UTC).isoformat(timespec="milliseconds")
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.2f} {unit}"
+        n /= 1024
+    return f"{n} B"  # pragma: no cover
+
+
+def describe(info: Any) -> list[str]:
+    """Human-readable lines for ``gearbench info``."""
+    s, run = info.stream, info.run
+    op, gp = run.operating_point, run.gear_pair
+    rate = f"{s.fs_hz:g} Hz"
+    if s.requested_fs_hz is not None and s.requested_fs_hz != s.fs_hz:
+        rate += f" (requested {s.requested_fs_hz:g} Hz)"
+    lines = [
+        f"{info.path}  ({_size(info.size_bytes)}, {info.status}, written by {info.library})",
+        f"  stream    {s.n_channels} channels at {rate}; {s.device.model} {s.device.serial}, "
+        f"{s.device.adc_bits}-bit, {s.device.coupling} coupled",
+    ]
+    for c in s.channels:
+        where = f", {c.location}" if c.location else ""
+        lines.append(
+            f"    {c.name:<10s} {c.direction}{where}, {c.unit}, {c.sensitivity_mv_per_g:g} mV/g, "
+            f"+-{c.range_v:g} V"
+        )
+    lines += [
+        f"  start     {_utc(s.start_time_ns)} ({s.start_time_ns} ns)",
+        f"  duration  {info.duration_s:.3f} s: {info.n_blocks} blocks, {info.n_samples} samples "
+        f"per channel" + (f" (span {info.span_s:.3f} s)" if info.span_s != info.duration_s else ""),
+    ]
+    if info.gaps:
+        lines.append(f"  gaps      {len(info.gaps)}:")
+        lines += [f"    {g.describe(s.fs_hz)}" for g in info.gaps[:10]]
+        if len(info.gaps) > 10:
+            lines.append(f"    ... and {len(info.gaps) - 10} more")
+    else:
+        lines.append("  gaps      none")
+    if info.out_of_order:
+        lines.append(
+            f"  reordered {len(info.out_of_order)} out-of-order blocks (skipped on replay)"
+        )
+    events = ", ".join(f"{k} {n}" for k, n in sorted(info.events_by_kind.items())) or "none"
+    lines += [
+        f"  events    {events}",
+        f"  run       {run.fault}, {op.speed_rpm:g} rpm, {op.load_torque_nm:g} N m, "
+        f"{gp.teeth_pinion}/{gp.teeth_gear} teeth, module {gp.module_m * 1e3:g} mm, "
+        f"seed {run.seed}, source {run.source}" + (f", id {run.run_id}" if run.run_id else ""),
+    ]
+    if run.operator_note:
+        lines.append(f"  note      {run.operator_note}")
+    rec = info.recorder
+    software = run.software_version or rec.get("software_version", "?")
+    lines.append(
+        f"  software  gearbench {software}"
+        + (f", recorded {rec['created_utc']} on {rec.get('host', '?')}" if rec else "")
+        + (f", stop: {info.end['stop_reason']}" if info.end else "")
+    )
+    ratio = info.bytes_per_raw_byte
+    lines.append(
+        f"  size      {_size(info.size_bytes)} = "
+        + (f"{ratio:.3f} x the samples as raw float32" if math.isfinite(ratio) else "no samples")
+        + (f", {info.n_chunks} chunks" if info.n_chunks is not None else "")
+        + (f", attachments: {', '.join(info.attachments)}" if info.attachments else "")
+    )
+    return lines
+
+
+def run(args: argparse.Namespace) -> int:
+    from acquisition.replay import inspect
+
+    info = inspect(args.recording, verify=args.verify)
+    if info.status == "truncated":
+        raise truncated_error(info)
+    if args.json:
+        print_json(info.to_dict())
+    else:
+        print("\n".join(describe(info)))
+    return 0

@@ -1,0 +1,43 @@
+"""``gearbench recover IN OUT``: rewrite a truncated or damaged recording as a valid file."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gearbench.cli.output import add_json_flag, print_json
+
+NAME = "recover"
+HELP = "rewrite a truncated (crashed) or damaged recording as a valid, indexed MCAP file"
+ORDER = 13
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", type=Path, metavar="IN", help="damaged recording")
+    parser.add_argument("output", type=Path, metavar="OUT", help="recovered recording to write")
+    parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
+    add_json_flag(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from acquisition.recover import recover
+
+    rep = recover(args.input, args.output, overwrite=args.force)
+    if args.json:
+        print_json(rep.to_dict())
+        return 0
+    lost = rep.source_bytes - rep.readable_bytes
+    print(
+        f"recovered {rep.n_blocks} blocks ({rep.duration_s:.3f} s), {rep.n_messages} messages "
+        f"from {rep.readable_bytes} of {rep.source_bytes} bytes of {rep.source} "
+        f"into {rep.output} ({rep.output_bytes} bytes)"
+    )
+    details = [f"stopped at: {rep.stop}"]
+    if lost:
+        details.append(f"{lost} bytes at the end were unreadable")
+    if rep.chunks_skipped:
+        details.append(f"{rep.chunks_skipped} damaged chunks skipped")
+    if rep.gaps:
+        details.append(f"{len(rep.gaps)} gaps")
+    print("  " + "; ".join(details))
+    return 0
