@@ -227,3 +227,14 @@ def test_analyze_command_on_a_recording(
     assert main(["analyze", str(path), "--sidebands", "1"]) == 0
     out = capsys.readouterr().out
     assert "speed 800.0" in out and "pinion_x: mesh 733.33" in out and "h1+1p" in out
+
+
+def test_settings_round_trip_through_toml_and_reject_bad_values() -> None:
+    from gearbench.config import dumps_toml, loads_toml
+
+    s = AnalysisSettings(segment_s=2.0, machine_class="III", rpm_range=(100.0, 900.0))
+    assert loads_toml(AnalysisSettings, dumps_toml(s)) == s
+    with pytest.raises(ProcessingError, match=r"machine_class must be one of I, II, III, IV"):
+        AnalysisSettings(machine_class="V")  # type: ignore[arg-type]
+    with pytest.raises(ProcessingError, match=r"ser_pairs must be in 0..n_sidebands \(1\)"):
+        AnalysisSettings(n_sidebands=1, ser_pairs=3)
