@@ -121,6 +121,9 @@ def main(quick: bool) -> int:
     simulate_contact(pair, op, duration_s=0.01)  # JIT (cached after the first run)
     repeats = 3 if quick else 5
     t_full = median_time(lambda: simulate_contact(pair, op, duration_s=1.0), repeats)
+    c0 = time.process_time()
+    simulate_contact(pair, op, duration_s=1.0)
+    cpu = time.process_time() - c0  # the machine is shared: CPU time shows the load's share
     span = 0.005 if quick else 0.01
     t_ivp, z_ivp = solve_ivp_baseline(span)
     r = simulate_contact(pair, op, duration_s=span + 1e-4, out_step_s=1e-4)
@@ -132,7 +135,7 @@ def main(quick: bool) -> int:
     )
     print(
         f"numba RK4 1 s simulated: median {t_full:.3f} s over {repeats} runs; "
-        f"speed-up vs solve_ivp {t_ivp_1s / t_full:.0f}x"
+        f"speed-up vs solve_ivp {t_ivp_1s / t_full:.0f}x; CPU time of one run {cpu:.3f} s"
     )
     ok = report("contact: 1 s at 800 rpm (wall)", t_full, "s", "<= 2 s", t_full <= 2.0)
     if not quick:

@@ -281,8 +281,12 @@ def hertz_stiffness(pair: GearPair, radius: str = "pitch_radii") -> float:
     P_NPE,
     P_NGE,
     P_NSLOT,
+    P_COS,
+    P_SIN,
+    P_COS2,
+    P_SIN2,
     N_PAR,
-) = range(41)
+) = range(45)
 
 # state: x_p y_p th_p x_g y_g th_g, their rates, W_in W_load D_damp D_fric, then the time
 # integrals of F_p, F_t, F_r, F_total (exact time means, free of output-sampling aliasing),
@@ -324,7 +328,7 @@ def _elastic(pen: float, p: NDArray[np.float64]) -> tuple[float, float]:
     n = p[P_N]
     kt = p[P_KT]
     if kt <= 0.0:
-        f = k * pen**n
+        f = k * pen * math.sqrt(pen) if n == 1.5 else k * pen**n
         return f, f * pen / (n + 1.0)
     # series Hertz + linear tooth: pen = w + K w^n / kt, w the Hertz approach; h(w) convex
     a = k / kt
@@ -390,13 +394,12 @@ def _eval(
     loa = p[P_LOA]
     sa = p[P_SA]
     pb = p[P_PB]
-    al = p[P_ALPHA]
     wp = p[P_WP] + z[8]
     wg = p[P_WG] + z[11]
-    ca = math.cos(al)
-    sna = math.sin(al)
-    c2 = math.cos(2.0 * al)
-    s2 = math.sin(2.0 * al)
+    ca = p[P_COS]
+    sna = p[P_SIN]
+    c2 = p[P_COS2]
+    s2 = p[P_SIN2]
     cmax = p[P_CMAX]
     dmax = p[P_D]
     kinematic = p[P_DRIVE] < 0.5
@@ -780,6 +783,9 @@ def _resolve(pair: GearPair, op: OperatingPoint, prm: ContactParams) -> _Resolve
     p[P_RBP], p[P_RBG], p[P_LOA] = rbp, rbg, pair.line_of_action_length_m
     p[P_SA], p[P_SE], p[P_PB] = pair.path_start_m, pair.path_end_m, pair.base_pitch_m
     p[P_ALPHA], p[P_SP] = pair.pressure_angle_rad, pair.pitch_point_m
+    p[P_COS], p[P_SIN] = math.cos(pair.pressure_angle_rad), math.sin(pair.pressure_angle_rad)
+    p[P_COS2] = math.cos(2.0 * pair.pressure_angle_rad)
+    p[P_SIN2] = math.sin(2.0 * pair.pressure_angle_rad)
     p[P_WP], p[P_WG] = w_p, w_g
     p[P_MP], p[P_MG], p[P_IP], p[P_IG] = m_p, m_g, i_p, i_g
     p[P_KPX], p[P_KPY], p[P_KGX], p[P_KGY] = ks
