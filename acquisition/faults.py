@@ -248,11 +248,6 @@ def build_modulation(
         Number of mesh harmonics K the gains are given for.
     """
     check_fault(fault)
-    if static_deflection_m <= 0:
-        raise ConfigurationError(
-            f"static mesh deflection must be > 0 to set the modulation depth, got "
-            f"{static_deflection_m!r} m (is the load torque 0?)"
-        )
     s = params.severity
     runout = [runout_pinion_m, runout_gear_m]
     if fault == "eccentricity_pinion":
@@ -265,6 +260,12 @@ def build_modulation(
         e = runout[shaft]
         if e == 0.0:
             continue
+        if static_deflection_m <= 0:
+            raise ConfigurationError(
+                "run-out needs a static mesh deflection > 0 to set its modulation depth, got "
+                f"{static_deflection_m!r} m (load torque 0?); set runout_pinion_m and "
+                "runout_gear_m to 0 for an unloaded run"
+            )
         depth = e / static_deflection_m
         if depth >= 0.9:
             name = ("runout_pinion_m", "runout_gear_m")[shaft]

@@ -54,7 +54,7 @@ from acquisition.transfer import (
     support_coefficients,
 )
 from models.geometry import GearPair, OperatingPoint
-from models.lumped import LumpedParams, seed_bench_params, steady_state
+from models.lumped import LumpedParams, assemble, seed_bench_params, steady_state
 
 __all__ = [
     "CHUNK",
@@ -265,9 +265,9 @@ def _make_plan(config: SyntheticConfig) -> _Plan:
     support = support_coefficients(pair, lumped)
     chans = config.channels
     n_ch = len(chans)
-    static_deflection = (
-        pair.static_forces(op.load_torque_nm).normal_n / lumped.mesh_stiffness_mean_n_per_m
-    )
+    # F_n / k_bar with the model's own mean mesh stiffness (ISO 6336 computes it from the pair)
+    k_bar = assemble(pair, lumped).mean_mesh_stiffness_n_per_m
+    static_deflection = pair.static_forces(op.load_torque_nm).normal_n / k_bar
     modulation = build_modulation(
         config.fault,
         config.fault_params,

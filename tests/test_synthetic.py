@@ -382,6 +382,11 @@ def test_bad_configuration_is_a_clear_error() -> None:
         SyntheticConfig(channels=(ChannelInfo("pinion_z", direction="z"),))
     with pytest.raises(ConfigurationError, match="too low for the mesh frequency"):
         SyntheticNI9234(SyntheticConfig(fs_hz=1000.0))
+    unloaded = SyntheticConfig(operating_point=OperatingPoint(load_torque_nm=0.0), duration_s=0.1)
+    with pytest.raises(ConfigurationError, match=r"run-out needs a static mesh deflection > 0"):
+        SyntheticNI9234(unloaded)
+    free = SyntheticNI9234(dataclasses.replace(unloaded, runout_pinion_m=0.0, runout_gear_m=0.0))
+    assert any("contact loss" in n for n in free.notices)  # and it says the model is invalid
     with pytest.raises(ConfigurationError, match="block_size must be an integer > 0"):
         SyntheticNI9234(block_size=0)
     # one to four channels are fine
