@@ -92,10 +92,10 @@ class ContactParams:
         Static and dynamic friction coefficients (-); the seed uses 0.3 and 0.1.
     stiction_velocity_m_s, friction_velocity_m_s : float
         Stiction transition v_s and friction transition v_d (m/s), 0 < v_s < v_d. ADAMS/View's
-        contact defaults are 0.1 and 1.0 m/s, which the seed pair's sliding speed (at most
-        0.78 m/s at 800 rpm) never exceeds, so mu would average about 0.22 instead of mu_d
-        (``docs/contact.md``); the defaults here, 0.01 and 0.05 m/s, make mu = mu_d except
-        within about 0.35 mm of the pitch point.
+        contact defaults (commonly cited) are 0.1 and 1.0 m/s; the seed pair's sliding speed
+        (at most 0.78 m/s at 800 rpm) never reaches 1 m/s, so the load-weighted mean mu would
+        be 0.170 instead of mu_d (``docs/contact.md``); the defaults here, 0.01 and 0.05 m/s,
+        make mu = mu_d except within about 0.35 mm of the pitch point (mean mu 0.116).
     backlash_m : float
         Normal backlash j_bn along the line of action (m), >= 0. The back flanks touch when the
         gear runs ahead of the pinion by more than it.
