@@ -100,8 +100,10 @@ def test_friction_raises_x_vibration_and_loss() -> None:
     assert tp[0.0] < tp[0.05] < tp[0.1]
 
 
-def _independent_rhs(pair: GearPair, p: LumpedParams, t_p: float, t_g: float):
-    """The seed's single-contact model written out from notes/model.md, independently."""
+def _independent_rhs(pair: GearPair, p: LumpedParams, t_p: float, t_g: float):  # type: ignore[no-untyped-def]
+    """The Newton-Euler equations of notes/model.md written out here, independently of the
+    model code: "single" = the seed's one contact point, "pairs" = each pair in contact with
+    its own lambda and arm and an equal share of the mesh force."""
     rbp, rbg = pair.base_radius_pinion_m, pair.base_radius_gear_m
     m_p, m_g = pair.pinion_mass_kg, pair.gear_mass_kg
     i_p, i_g = pair.pinion_inertia_kg_m2, pair.gear_inertia_kg_m2
@@ -111,7 +113,8 @@ def _independent_rhs(pair: GearPair, p: LumpedParams, t_p: float, t_g: float):
     me = (i_p / rbp**2) * (i_g / rbg**2) / (i_p / rbp**2 + i_g / rbg**2)
     c_m = 2 * p.mesh_damping_ratio * math.sqrt(p.mesh_stiffness_mean_n_per_m * me)
     f_m = pair.mesh_frequency_hz(OP.speed_rpm)
-    sc = 0.5 * (pair.path_start_m + pair.path_end_m)
+    sa, se, pb = pair.path_start_m, pair.path_end_m, pair.base_pitch_m
+    sc = 0.5 * (sa + se)
     f = p.friction_coefficient
 
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
@@ -121,33 +124,45 @@ def _independent_rhs(pair: GearPair, p: LumpedParams, t_p: float, t_g: float):
         km = p.mesh_stiffness_mean_n_per_m + p.mesh_stiffness_amplitude_n_per_m * math.cos(
             2 * math.pi * phi
         )
-        s = sc + (phi - 0.5) * pair.base_pitch_m
-        lam = 1.0 if s < pair.pitch_point_m else -1.0
-        x_p, x_g = s, pair.line_of_action_length_m - s
         dl = yp + rbp * thp - yg - rbg * thg
         ddl = vyp + rbp * vthp - vyg - rbg * vthg
         fp = km * dl + c_m * ddl
+        if p.friction_mode == "single":
+            contacts = [(sc + (phi - 0.5) * pb, 1.0)]
+        else:
+            pos = [sc + (phi - 0.5 + j) * pb for j in (-1, 0, 1)]
+            inside = [s for s in pos if sa <= s < se]
+            contacts = [(s, 1.0 / len(inside)) for s in inside]
+        ff = 0.0  # sum_j lambda_j f F_j
+        mp_ = 0.0  # sum_j F_j (r_bp - lambda_j f X_pj)
+        mg_ = 0.0  # sum_j F_j (r_bg - lambda_j f X_gj)
+        for s, share in contacts:
+            lam = 1.0 if s < pair.pitch_point_m else -1.0
+            fj = share * fp
+            ff += lam * f * fj
+            mp_ += fj * (rbp - lam * f * s)
+            mg_ += fj * (rbg - lam * f * (pair.line_of_action_length_m - s))
         acc = [
-            (-lam * f * fp - c[0] * vxp - k[0] * xp) / m_p,
+            (-ff - c[0] * vxp - k[0] * xp) / m_p,
             (-fp - c[1] * vyp - k[1] * yp) / m_p,
-            (t_p - fp * (rbp - lam * f * x_p)) / i_p,
-            (lam * f * fp - c[2] * vxg - k[2] * xg) / m_g,
+            (t_p - mp_) / i_p,
+            (ff - c[2] * vxg - k[2] * xg) / m_g,
             (fp - c[3] * vyg - k[3] * yg) / m_g,
-            (fp * (rbg - lam * f * x_g) - t_g) / i_g,
+            (mg_ - t_g) / i_g,
         ]
         return np.concatenate([y[6:], acc])
 
     return rhs
 
 
-@pytest.mark.parametrize("friction", [0.0, 0.05])
-def test_harmonic_balance_matches_independent_time_integration(friction: float) -> None:
-    # The seed's formulation (harmonic k_m, single contact with lambda switching at the pitch
-    # point) integrated with scipy DOP853 from the HB mean state for 0.06 s (the slowest mode,
-    # 477 Hz at 5 % damping, decays by e^-9 in that time). The last mesh period must agree
-    # with HB N = 32 within 1 % of each DOF's peak-to-peak (HB truncation of the lambda step
-    # is ~1e-3 by the N = 16 vs 64 test below; measured: <= 8e-4 of p-p).
-    p = LumpedParams(friction_coefficient=friction, friction_mode="single")
+@pytest.mark.parametrize(("friction", "mode"), [(0.0, "single"), (0.05, "single"), (0.08, "pairs")])
+def test_harmonic_balance_matches_independent_time_integration(friction: float, mode: str) -> None:
+    # The equations written out independently (harmonic k_m; the seed's single contact, or
+    # per-pair friction) integrated with scipy DOP853 from the HB mean state for 0.06 s (the
+    # slowest mode, 477 Hz at 5 % damping, decays by e^-9 in that time). The last mesh period
+    # must agree with HB N = 32 within 1 % of each DOF's peak-to-peak (HB truncation of the
+    # lambda steps is ~1e-3 by the N = 16 vs 64 test below; measured: <= 1.8e-3 of p-p).
+    p = LumpedParams(friction_coefficient=friction, friction_mode=mode)  # type: ignore[arg-type]
     ss = steady_state(PAIR, OP, p)
     rhs = _independent_rhs(PAIR, p, ss.input_torque_nm, OP.load_torque_nm)
     y0 = np.concatenate([ss.harmonics[:, 0].real, np.zeros(6)])
