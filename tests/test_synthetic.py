@@ -13,6 +13,8 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from acquisition import ChannelInfo, ConfigurationError, Source
 from acquisition.synthetic import (
@@ -94,6 +96,24 @@ def test_samples_do_not_depend_on_pacing_and_differ_between_seeds() -> None:
     # only the noise differs: difference RMS ~ sqrt(2) * 0.05 m/s^2 (noise RMS after the filter)
     d_rms = float(np.sqrt(np.mean((other - fast) ** 2)))
     assert 0.05 < d_rms < 0.09
+
+
+_REF_CFG = SyntheticConfig(duration_s=3.0, fault="tooth_chip", start_time_ns=0)
+
+
+@pytest.fixture(scope="module")
+def reference_samples() -> np.ndarray:
+    return samples(_REF_CFG, block_size=CHUNK)
+
+
+@settings(max_examples=12, deadline=None)
+@given(block_size=st.integers(min_value=50, max_value=3 * CHUNK))  # tiny blocks: only slower
+def test_any_block_size_gives_the_same_samples(
+    reference_samples: np.ndarray, block_size: int
+) -> None:
+    # bit-identical (compared as float32 bit patterns via array_equal on exact values)
+    got = samples(_REF_CFG, block_size=block_size)
+    assert np.array_equal(got, reference_samples)
 
 
 # --- spectral content vs the model -------------------------------------------------------------
