@@ -340,7 +340,10 @@ def test_long_stream_is_drawn_as_minmax_envelope(tmp_path: Path, rng: np.random.
 
 # --- live view -------------------------------------------------------------------------------
 def _blocks(n_blocks: int, rng: np.random.Generator) -> tuple[ArraySource, np.ndarray]:
-    x = rng.standard_normal((4, 512 * n_blocks)).astype(np.float32)
+    n = 512 * n_blocks
+    f_m = 800 / 60 * 55  # the default metadata's mesh frequency
+    tone = 5.0 * np.sin(2 * np.pi * f_m * np.arange(n) / FS)
+    x = (rng.standard_normal((4, n)) + tone).astype(np.float32)
     return ArraySource(x, _stream(), RunMetadata(run_id="live"), block_size=512), x
 
 
@@ -359,7 +362,20 @@ def test_live_view_shows_every_block_when_it_keeps_up(
     seq, _, val = _scalars(rrd, paths.accel("pinion_y"))
     np.testing.assert_array_equal(seq, np.arange(x.shape[1]))
     np.testing.assert_array_equal(val, x[1].astype(np.float64))
-    # the live spectrum was refreshed once per second of signal (24 x 512 samples = 1.5 s)
+    # the live spectrum is refreshed once per second of signal (24 x 512 samples = 1.5 s: one
+    # update), on the time timeline, with its peak at the mesh tone (1024-sample Hann frames:
+    # within one 8 Hz bin)
+    bars = [
+        c.to_record_batch()
+        for c in RrdReader(rrd).stream().to_chunks()
+        if c.entity_path == paths.spectrum("pinion_y") and not c.is_static
+    ]
+    assert sum(b.num_rows for b in bars) == 1
+    row = bars[0]
+    cols = {n: row.column(i).to_pylist()[0] for i, n in enumerate(row.schema.names)}
+    amp = np.asarray(cols["BarChart:values"][0]["buffer"])
+    freqs = np.asarray(cols["BarChart:abscissa"][0]["buffer"])
+    assert abs(freqs[np.argmax(amp)] - 800 / 60 * 55) <= FS / 1024
     assert _rerun_verify(rrd).returncode == 0
 
 

@@ -20,7 +20,9 @@ from models.geometry import GearPair, OperatingPoint
 DEMO_START_NS = 1_765_670_400_000_000_000  # 2025-12-14T00:00:00Z
 
 
-def analytic_source(duration_s: float = 10.0, fs_hz: float = 8192.0, seed: int = 0) -> ArraySource:
+def analytic_source(
+    duration_s: float = 10.0, fs_hz: float = 8192.0, seed: int = 0, *, realtime: bool = False
+) -> ArraySource:
     """Mesh harmonics 1-3 with +-1, 2 pinion-rate sidebands and white noise (m/s^2)."""
     op = OperatingPoint()
     pair = GearPair()
@@ -50,16 +52,16 @@ def analytic_source(duration_s: float = 10.0, fs_hz: float = 8192.0, seed: int =
     md = RunMetadata(
         operating_point=op, gear_pair=pair, seed=seed, run_id="demo", source="analytic demo signal"
     )
-    return ArraySource(np.stack(rows), stream, md)
+    return ArraySource(np.stack(rows), stream, md, realtime=realtime)
 
 
-def demo_source(duration_s: float = 10.0) -> Any:
+def demo_source(duration_s: float = 10.0, *, realtime: bool = False) -> Any:
     """The synthetic NI-9234 (healthy, seed 0) if installed, else :func:`analytic_source`."""
     try:
         from acquisition.synthetic import SyntheticConfig, SyntheticNI9234
     except ImportError:
-        return analytic_source(duration_s)
-    return SyntheticNI9234(SyntheticConfig(duration_s=duration_s, seed=0))
+        return analytic_source(duration_s, realtime=realtime)
+    return SyntheticNI9234(SyntheticConfig(duration_s=duration_s, seed=0), realtime=realtime)
 
 
 def demo_rrd(out: Path, duration_s: float = 10.0) -> Path:

@@ -134,7 +134,6 @@ class LiveView:
             settings=replace(base, batch_samples=2),
         )
         self.logger.log_setup()
-        self.logger.log_nominal_markers()
         self.logger.flush_events()
         self._update_samples = max(1, round(update_interval_s * stream.fs_hz))
         nper = base.spectrum_nperseg
@@ -251,6 +250,7 @@ class LiveView:
         freqs = acc.freqs_hz
         width = float(freqs[1] - freqs[0])
         spec_db = to_db(np.concatenate(list(self._columns), axis=-1), floor=1e-4).astype(np.float32)
+        self.logger.log_nominal_markers(spectrum=(freqs, avg), static=False)
         for i, ch in enumerate(self.stream.channel_names):
             self.rec.log(
                 paths.spectrum(ch),

@@ -416,36 +416,42 @@ class BenchLogger:
                 static=True,
             )
 
-    def log_nominal_markers(self, n_harmonics: int = 5) -> None:
+    def log_nominal_markers(
+        self,
+        n_harmonics: int = 5,
+        *,
+        spectrum: tuple[FloatArray, FloatArray] | None = None,
+        static: bool = True,
+    ) -> None:
         """Markers at the nominal mesh harmonics n f_m from the metadata (no analysis).
 
-        Each bar is as high as the display spectrum's largest bin within +-2 bins of n f_m
-        (or 0 before any spectrum), and the event log lists them as "nominal".
+        Each bar is as high as the spectrum's largest bin within +-2 bins of n f_m; the
+        spectrum is ``(freqs_hz, amplitude (n_channels, n_bins))`` or, by default, the display
+        spectrum. Static markers are also listed as "nominal" in ``/detections/log``; live ones
+        (``static=False``) are logged at the recording's current time.
         """
         f_m = self.mesh_frequency_hz
         freqs = f_m * np.arange(1, n_harmonics + 1)
         freqs = freqs[freqs < self.stream.fs_hz / 2]
-        avg = self.spec.average()
-        grid = self.spec.freqs_hz
+        grid, avg = spectrum if spectrum is not None else (self.spec.freqs_hz, self.spec.average())
         df = grid[1] - grid[0]
         k = np.rint(freqs / df).astype(int)
         texts = []
         for i, ch in enumerate(self.stream.channel_names):
-            heights = np.array(
-                [avg[i, max(0, b - 2) : b + 3].max() if self.spec.n_frames else 0.0 for b in k]
-            )
+            heights = np.array([avg[i, max(0, b - 2) : b + 3].max() for b in k])
             self.rec.log(
                 paths.harmonics(ch),
                 rr.BarChart(
                     heights, abscissa=freqs, widths=[self.line_width_hz], color=HARMONIC_COLOR
                 ),
-                static=True,
+                static=static,
             )
             texts += [
                 f"{ch} nominal h{n + 1} {f:.2f} Hz {h:.4g} m/s^2"
                 for n, (f, h) in enumerate(zip(freqs, heights, strict=True))
             ]
-        self._detection_text(texts)
+        if static:
+            self._detection_text(texts)
 
     # --- analysis ----------------------------------------------------------------------------
     def log_analysis(self, result: Any) -> None:

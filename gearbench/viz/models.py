@@ -97,3 +97,19 @@ def sensor_lines(
         ch.name: model_line_amplitudes(response, acc[i], n_harmonics)
         for i, ch in enumerate(visible)
     }
+
+
+def lines_from_prediction(
+    prediction: object,
+) -> dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """``gearbench.predict.SensorPrediction`` -> ``{channel: (freqs_hz, peak amplitudes)}``,
+    the ``predicted_lines`` / ``model_lines`` form the views take (harmonics and, when the
+    prediction carries bench lines, sidebands)."""
+    lines = prediction.lines()  # type: ignore[attr-defined]
+    return {
+        ch: (
+            np.array([f for _, f, _ in rows], dtype=np.float64),
+            np.array([a for _, _, a in rows], dtype=np.float64),
+        )
+        for ch, rows in lines.items()
+    }

@@ -1,6 +1,6 @@
 """Check script: serve the Rerun web viewer on 127.0.0.1, screenshot it in headless Chromium.
 
-    python -m gearbench.viz.screenshot [REC] -o OUT.png [--wait 30]
+    python -m gearbench.viz.screenshot [REC | --live] -o OUT.png [--wait 30]
 
 ``REC`` is an ``.rrd`` file, an MCAP recording (logged first, with its analysis when the
 processing stage is available) or nothing (a 10 s synthetic demo run). The web viewer renders
@@ -158,6 +158,36 @@ def _demo_rrd(out: Path) -> Path:
     return demo_rrd(out)
 
 
+def live_screenshot(png: Path, *, wait_s: float, size: tuple[int, int]) -> Path:
+    """Screenshot the *live* view: a real-time synthetic run streamed to a served viewer."""
+    import threading
+
+    from gearbench.viz.demo import demo_source
+    from gearbench.viz.live import LiveView
+
+    src = demo_source(wait_s + 30.0, realtime=True)
+    stop = threading.Event()
+    view = LiveView(src.stream, src.metadata, serve=True)
+    assert view.viewer is not None
+
+    def feed() -> None:
+        with src:
+            for block in src.blocks():
+                if stop.is_set():
+                    return
+                view.submit(block)
+
+    feeder = threading.Thread(target=feed, daemon=True)
+    feeder.start()
+    try:
+        return screenshot_url(view.viewer.web_url, png, wait_s=wait_s, size=size)
+    finally:
+        stop.set()
+        feeder.join(5)
+        stats = view.close()
+        print(f"live view: {stats.shown} blocks shown, {stats.dropped} dropped", file=sys.stderr)
+
+
 def _prepare(rec: Path | None, tmp: Path) -> Path:
     if rec is None:
         return _demo_rrd(tmp / "demo.rrd")
@@ -183,10 +213,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("rec", nargs="?", type=Path, help=".rrd or MCAP recording (default: demo)")
     parser.add_argument("-o", "--output", type=Path, required=True, help="PNG to write")
     parser.add_argument("--wait", type=float, default=30.0, help="seconds to let the viewer load")
+    parser.add_argument(
+        "--live", action="store_true", help="screenshot the live view of a real-time demo run"
+    )
     parser.add_argument("--width", type=int, default=1600)
     parser.add_argument("--height", type=int, default=1000)
     args = parser.parse_args(argv)
     try:
+        if args.live:
+            if args.rec is not None:
+                raise UsageError("--live screenshots a demo run; it takes no REC")
+            live_screenshot(args.output, wait_s=args.wait, size=(args.width, args.height))
+            print(f"screenshot of the live view saved to {args.output}")
+            return 0
         with tempfile.TemporaryDirectory(prefix="gearbench-shot-") as tmp:
             rrd = _prepare(args.rec, Path(tmp))
             with WebViewer(files=(rrd,)) as viewer:
