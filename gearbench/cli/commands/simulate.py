@@ -226,14 +226,21 @@ def run(args: argparse.Namespace) -> int:
             for k, v in pp.items()
         )
     )
+    lumped = out["model"] == "lumped"
     flags = []
     if out["contact_loss"]:
-        flags.append("CONTACT LOSS (F_p <= 0: the linear model is invalid here)")
+        flags.append(
+            "CONTACT LOSS (F_p <= 0: the linear model is invalid here)"
+            if lumped
+            else "contact loss (the teeth separated)"
+        )
     if out["unstable"]:
         flags.append("UNSTABLE steady state (Floquet multiplier > 1)")
     if "input_torque_nm" in out and math.isfinite(out["input_torque_nm"]):
-        print(f"  balanced input torque {out['input_torque_nm']:.3f} N m")
-    print("  " + ("; ".join(flags) if flags else "contact kept, steady state stable"))
+        what = "balanced" if lumped else "mean"
+        print(f"  {what} input torque {out['input_torque_nm']:.3f} N m")
+    ok = "contact kept, steady state stable" if lumped else "contact kept"
+    print("  " + ("; ".join(flags) if flags else ok))
     if args.out is not None:
         print(f"  response written to {args.out}")
     return 0
