@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import metadata as _metadata
 from types import TracebackType
 
@@ -805,7 +805,9 @@ def predict_sensor_lines(
         raise ConfigurationError(f"n_harmonics must be an integer >= 1, got {n_harmonics!r}")
     if not isinstance(n_sidebands, int) or n_sidebands < 0:
         raise ConfigurationError(f"n_sidebands must be an integer >= 0, got {n_sidebands!r}")
-    constant = config if config.speed_profile == "constant" else _replace_profile(config)
+    constant = (
+        config if config.speed_profile == "constant" else replace(config, speed_profile="constant")
+    )
     plan = _make_plan(constant)
     fs = plan.fs_hz
     f_p = plan.f_end_hz
@@ -840,9 +842,3 @@ def predict_sensor_lines(
             for (label, f, cf), g in zip(entries, gain, strict=True):
                 out[ch.name].append((label, float(f), float(abs(line * cf) * g)))
     return out
-
-
-def _replace_profile(config: SyntheticConfig) -> SyntheticConfig:
-    from dataclasses import replace
-
-    return replace(config, speed_profile="constant")
