@@ -388,8 +388,8 @@ def _report_data(
             2 * np.pi * r.prediction.mesh_frequency_hz * t[0]
         )
     model_sig = {
-        r.name: np.asarray(
-            r.prediction.signal(fs, start + n_win, phase_shift_rad=shifts[r.name])[:, start:]
+        r.name: r.prediction.signal(
+            fs, seg.shape[1], phase_shift_rad=shifts[r.name], first_sample=start
         )
         for r in runs
     }
@@ -642,11 +642,13 @@ def validate_recording(
     out_dir: str | Path | None = None,
     calibrate: bool = False,
     rerun: bool = False,
+    report: bool = True,
     progress: Progress | None = None,
 ) -> JobResult:
     """Validate a recording against the models (``gearbench validate``).
 
-    Output goes to ``out_dir`` (default ``out/<recording stem>``).
+    Output goes to ``out_dir`` (default ``out/<recording stem>``); ``report=False`` scores
+    without writing the HTML/JSON/Parquet files.
     """
     p = Path(path)
     if not p.is_file():
@@ -659,7 +661,7 @@ def validate_recording(
     if missing:
         raise StagesNotBuilt(f"stages not built yet: {', '.join(missing)}")
     out = Path(out_dir) if out_dir is not None else Path("out") / p.stem
-    total = 4 + len(models) + int(calibrate) + int(rerun)
+    total = 3 + int(report) + len(models) + int(calibrate) + int(rerun)
     stages = _Stages(progress, total)
     return _validate(
         p,
@@ -670,6 +672,7 @@ def validate_recording(
         calibrate=calibrate,
         rerun=rerun,
         title=p.name,
+        report=report,
     )
 
 

@@ -126,6 +126,7 @@ class SensorPrediction:
         phase_shift_rad: float = 0.0,
         noise_rms_m_s2: Sequence[float] | None = None,
         seed: int = 20261214,
+        first_sample: int = 0,
     ) -> FloatArray:
         """The noise-free sensor signal (n_channels, n_samples) (m/s^2) sampled at ``fs_hz``.
 
@@ -138,9 +139,10 @@ class SensorPrediction:
         ``noise_rms_m_s2`` (one value per channel) adds white Gaussian noise of that RMS (seeded
         with ``seed``): the measured noise floor of the sensor chain (:func:`noise_floor_rms`),
         so that peak-to-peak values, which double integration makes noise-dominated, are
-        predicted like for like.
+        predicted like for like. ``first_sample`` starts the signal at that sample index
+        (t = first_sample / fs).
         """
-        two_pi_t = (2.0 * np.pi / fs_hz) * np.arange(n_samples)
+        two_pi_t = (2.0 * np.pi / fs_hz) * np.arange(first_sample, first_sample + n_samples)
         nyq = 0.5 * fs_hz
         out = np.zeros((len(self.channels), n_samples))
         for i in range(len(self.channels)):

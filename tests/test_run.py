@@ -11,7 +11,13 @@ import pandas as pd
 import pytest
 
 from gearbench.cli import main
-from gearbench.pipeline import JobResult, RunConfig, run_main_job, validate_recording
+from gearbench.pipeline import (
+    JobResult,
+    RunConfig,
+    format_summary,
+    run_main_job,
+    validate_recording,
+)
 
 DURATION_S = 10.0  # the default run length: 4 averaged 4 s segments, as the main job uses
 SENSOR_KINDS = {
@@ -193,3 +199,37 @@ def test_validate_recording_api_rejects_unknown_models(healthy: JobResult) -> No
 
     with pytest.raises(UsageError, match=r"model must be one of lumped, contact"):
         validate_recording(healthy.recording, models=("adams",))
+
+
+def test_run_command_default_job_writes_recording_report_json_and_rrd(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the README's first quick-start command, on its embedded default (both models, .rrd)
+    assert main(["run", "-o", str(tmp_path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc["models"]) == {"lumped", "contact"}
+    assert doc["models"]["lumped"] == "pass"  # the model that generated the run
+    # every metric predicted by both models names the closer one
+    both = {m["name"] for m in doc["metrics"] if m["model"] == "contact"}
+    assert both and both <= set(doc["closer"])
+    files = {k: Path(v) for k, v in doc["files"].items()}
+    assert files["recording"] == tmp_path / "run_800rpm_165Nm_healthy_10s_seed0.mcap"
+    for key in ("recording", "html", "json", "rrd", "scores_parquet", "features_parquet"):
+        assert files[key].is_file() and files[key].stat().st_size > 0, key
+    from rerun.chunk import RrdReader
+
+    entities = {c.entity_path for c in RrdReader(files["rrd"]).stream().to_chunks()}
+    assert "/bench/accel/pinion_x" in entities
+    assert any(e.startswith("/model/lumped") for e in entities)
+    assert any(e.startswith("/model/contact") for e in entities)
+
+
+def test_summary_table_lists_metrics_verdicts_and_files(healthy: JobResult) -> None:
+    text = format_summary(healthy)
+    assert text.splitlines()[0].startswith(f"{healthy.run_id}: overall PASS (lumped: pass;")
+    row = next(ln for ln in text.splitlines() if ln.startswith("pinion_x/harmonic_1_amplitude"))
+    m = next(m for m in healthy.score.metrics if m.name == "pinion_x/harmonic_1_amplitude")
+    assert f"{m.measured:.4g}" in row and f"{m.predicted:.4g}" in row and row.endswith("ok")
+    # 4 channels x 3 harmonics x 3 orders x 2 sides x 2 shafts
+    assert "sidebands: lumped: 144 scored, 0 fail" in text
+    assert str(healthy.files["html"]) in text

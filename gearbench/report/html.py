@@ -58,7 +58,7 @@ def _png(fig: Any) -> str:
     import matplotlib.pyplot as plt
 
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
@@ -75,7 +75,9 @@ def plot_traces(traces: Sequence[ChannelTrace]) -> str:
     import matplotlib.pyplot as plt
 
     n = len(traces)
-    fig, axes = plt.subplots(n, 1, figsize=(11, 1.9 * n + 0.6), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        n, 1, figsize=(11, 1.9 * n + 0.6), sharex=True, squeeze=False, layout="constrained"
+    )
     for ax, tr in zip(axes[:, 0], traces, strict=True):
         t_ms = np.asarray(tr.t_s) * 1e3
         ax.plot(t_ms, tr.accel_m_s2, color="tab:blue", lw=0.8, label="measured")
@@ -110,7 +112,9 @@ def plot_spectra(spectra: Sequence[SpectrumView]) -> str:
     import matplotlib.pyplot as plt
 
     n = len(spectra)
-    fig, axes = plt.subplots(n, 1, figsize=(11, 2.4 * n + 0.6), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        n, 1, figsize=(11, 2.4 * n + 0.6), sharex=True, squeeze=False, layout="constrained"
+    )
     for ax, sp in zip(axes[:, 0], spectra, strict=True):
         f, a = _peak_decimate(np.asarray(sp.freqs_hz), np.asarray(sp.amplitude_m_s2))
         pos = a > 0
@@ -141,14 +145,15 @@ def plot_spectra(spectra: Sequence[SpectrumView]) -> str:
             ax.plot(sf, sa, "s", ms=3, color="tab:purple", mfc="none", label="sidebands")
         for model, lines in sp.model_lines.items():
             colour, marker = MODEL_STYLE.get(model, ("tab:gray", "o"))
-            lf = [ln[1] for ln in lines if ln[2] > 0]
-            la = [ln[2] for ln in lines if ln[2] > 0]
+            # lines far below the measured noise floor cannot be seen in a measurement either
+            lf = [ln[1] for ln in lines if ln[2] > floor / 3]
+            la = [ln[2] for ln in lines if ln[2] > floor / 3]
             if lf:
                 ax.plot(lf, la, marker, ms=4, color=colour, ls="none", label=f"{model} model")
         ax.set_ylabel(f"{sp.channel}\nm/s² (peak)")
-        ax.grid(alpha=0.3, which="both")
-        ax.set_ylim(bottom=max(floor / 10, 1e-6))
-    axes[0, 0].legend(loc="upper right", fontsize=8, ncol=4)
+        ax.grid(alpha=0.3)
+        ax.set_ylim(bottom=max(floor / 10, 1e-6), top=float(a.max()) * 30 if a.size else None)
+    axes[0, 0].legend(loc="upper right", fontsize=8, ncol=5, framealpha=0.9)
     axes[-1, 0].set_xlabel("frequency (Hz)")
     fig.suptitle("Averaged amplitude spectra (mesh harmonics and sidebands marked)", fontsize=11)
     return _png(fig)
@@ -172,7 +177,7 @@ def plot_errors(data: ReportData) -> str | None:
         return None
     names = sorted({m.name for m in metrics})
     models = sorted({m.model for m in metrics})
-    fig, ax = plt.subplots(figsize=(11, 0.22 * len(names) + 1.2))
+    fig, ax = plt.subplots(figsize=(11, 0.22 * len(names) + 1.2), layout="constrained")
     y = np.arange(len(names))
     width = 0.8 / len(models)
     for j, model in enumerate(models):

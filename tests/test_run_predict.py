@@ -1,0 +1,189 @@
+"""Model -> sensor predictions, the measured noise floor, and calibration."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acquisition.contracts import ChannelInfo
+from acquisition.synthetic import SyntheticConfig, SyntheticNI9234
+from acquisition.transfer import (
+    SupportCoefficients,
+    TransferParams,
+    housing_transfer,
+    support_coefficients,
+)
+from gearbench.calibrate import calibrate_lumped
+from gearbench.pipeline import Bench, run_lumped, validate_recording
+from gearbench.predict import (
+    SensorPrediction,
+    contact_prediction,
+    lumped_prediction,
+    noise_floor_rms,
+    synthetic_bench,
+)
+from models.response import Response
+from processing.features import Feature, feature_table
+from processing.spectra import amplitude_spectrum
+
+FS = 8192.0
+
+
+def _dft(x: np.ndarray, f: float) -> complex:
+    t = np.arange(x.shape[-1]) / FS
+    return complex(2.0 * np.mean(x * np.exp(-2j * np.pi * f * t)))
+
+
+def test_lumped_prediction_matches_the_synthetic_source_output() -> None:
+    # 10 s of the noise-free source; the last 9 s hold whole numbers of mesh (6600), pinion
+    # (120) and gear (88) cycles, so a rectangular DFT reads each line without leakage. The
+    # first second (AC-coupling transient of the card) is skipped.
+    cfg = SyntheticConfig(duration_s=10.0, noise_rms_m_s2=0.0)
+    with SyntheticNI9234(cfg) as src:
+        x = np.concatenate([b.data for b in src.blocks()], axis=1).astype(float)[:, 8192:]
+    ss, _ref, bench = synthetic_bench(cfg)
+    pred = lumped_prediction(
+        ss,
+        cfg.channels,
+        support_coefficients(cfg.gear_pair, cfg.lumped_params),
+        cfg.transfer,
+        bench=bench,
+    )
+    checked = 0
+    for i, ch in enumerate(pred.channels):
+        for label, f, amp in pred.lines()[ch]:
+            if label in ("h1", "h2", "h3", "h1+1p", "h1-1p", "h1+1g", "h1-1g"):
+                # 1 %: the speed fluctuation (0.7 Hz, not periodic in 9 s) leaks a little
+                # and the card's 24-bit quantisation adds ~1e-6 m/s^2
+                assert abs(_dft(x[i], f)) == pytest.approx(amp, rel=0.01), (ch, label)
+                checked += 1
+    assert checked == 28
+
+
+def test_signal_synthesis_is_exact_and_noise_has_the_requested_rms() -> None:
+    h = np.zeros((1, 3), dtype=np.complex128)
+    h[0, 1] = 2.0 * np.exp(0.3j)
+    h[0, 2] = 0.5j
+    p = SensorPrediction("lumped", 256.0, ("pinion_x",), h)
+    x = p.signal(FS, 8192)[0]  # 1 s: whole cycles of 256 and 512 Hz
+    assert _dft(x, 256.0) == pytest.approx(2.0 * np.exp(0.3j), abs=1e-9)
+    assert _dft(x, 512.0) == pytest.approx(0.5j, abs=1e-9)
+    # a mesh-phase shift of phi moves harmonic k by k phi
+    xs = p.signal(FS, 8192, phase_shift_rad=0.2)[0]
+    assert _dft(xs, 512.0) == pytest.approx(0.5j * np.exp(0.4j), abs=1e-9)
+    xn = p.signal(FS, 81920, noise_rms_m_s2=[0.1])[0] - p.signal(FS, 81920)[0]
+    # 81920 samples: the sample std of unit noise is within 1 % (about 4 standard errors)
+    assert float(np.std(xn)) == pytest.approx(0.1, rel=0.01)
+
+
+def test_contact_prediction_reads_harmonics_through_the_housing_transfer() -> None:
+    f_m = 733.3333333333334
+    n = 32 * 60
+    t = np.arange(n) / (32 * f_m)
+    w = 2 * np.pi * f_m
+    q1, q2 = 1e-7 * np.exp(0.7j), 2e-8 * np.exp(-1.1j)
+    disp = np.zeros((6, n))
+    vel = np.zeros((6, n))
+    disp[1] = np.real(q1 * np.exp(1j * w * t) + q2 * np.exp(2j * w * t))  # y_p
+    vel[1] = np.real(1j * w * q1 * np.exp(1j * w * t) + 2j * w * q2 * np.exp(2j * w * t))
+    z = np.zeros(n)
+    resp = Response(
+        "contact",
+        t,
+        disp,
+        vel,
+        np.zeros((6, n)),
+        z,
+        z,
+        z,
+        z,
+        z,
+        np.ones(n, dtype=np.int64),
+        800.0,
+        165.0,
+        f_m,
+    )
+    sup = SupportCoefficients((3e7, 2e7, 4e7, 5e7), (100.0, 80.0, 120.0, 150.0))
+    tp = TransferParams(housing_mass_kg=8.0)
+    chans = (ChannelInfo("pinion_y", "pinion bearing housing", "y"),)
+    p = contact_prediction(resp, chans, sup, tp, n_periods=40, n_harmonics=3)
+    for k, q in ((1, q1), (2, q2)):
+        expect = complex(housing_transfer(k * f_m, 2e7, 80.0, tp)) * q
+        # whole periods of a periodic signal: the FFT bin is exact to rounding
+        assert p.harmonics[0, k] == pytest.approx(expect, rel=1e-9)
+    assert abs(p.harmonics[0, 3]) < 1e-12
+
+
+def test_noise_floor_of_white_noise_from_its_averaged_spectrum(rng: np.random.Generator) -> None:
+    sigma = 0.07
+    x = rng.standard_normal(int(10 * FS)) * sigma
+    x += 3.0 * np.sin(2 * np.pi * 733.3 * np.arange(x.size) / FS)  # a line must not bias it
+    spec = amplitude_spectrum(x, FS, window="flattop", nperseg=32768, overlap=0.5)
+    est = noise_floor_rms(
+        spec.amplitude,
+        spec.freqs_hz,
+        fs_hz=FS,
+        nperseg=32768,
+        window="flattop",
+        averages=spec.averages,
+    )
+    # ~11000 bins in the band: the median's statistical error is about 1 %
+    assert est == pytest.approx(sigma, rel=0.04)
+
+
+def _bench(cfg: SyntheticConfig) -> Bench:
+    _, ref, lines = synthetic_bench(cfg)
+    return Bench(cfg, ref, lines)
+
+
+def test_calibration_recovers_parameters_from_exact_features() -> None:
+    cfg = SyntheticConfig(duration_s=10.0)
+    b = _bench(cfg)
+    p0 = cfg.lumped_params
+    true = replace(
+        p0,
+        mesh_stiffness_amplitude_n_per_m=1.4e7,
+        support_damping_ratio=0.08,
+        k_py_n_per_m=p0.k_py_n_per_m * 1.3,
+        k_gy_n_per_m=p0.k_gy_n_per_m * 0.8,
+    )
+    lines = run_lumped(b, true).prediction.lines()
+    meas = feature_table(
+        Feature(ch, f"harmonic_{lab[1:]}_amplitude", a, "m/s^2")
+        for ch, ls in lines.items()
+        for lab, _, a in ls
+        if lab in ("h1", "h2", "h3")
+    )
+    cal = calibrate_lumped(meas, b)
+    assert cal.success and cal.n_features == 12
+    # noise-free data: the optimum is the truth, to the solver's tolerance
+    for name, fitted in zip(cal.names, cal.fitted, strict=True):
+        assert fitted == pytest.approx(getattr(true, name), rel=1e-4), name
+    assert cal.cost_after < 1e-12 < cal.cost_before
+
+
+def test_calibration_on_a_recording_made_with_other_parameters(tmp_path: Path) -> None:
+    from acquisition.recording import record
+
+    p0 = SyntheticConfig().lumped_params
+    true = replace(p0, mesh_stiffness_amplitude_n_per_m=1.35e7, support_damping_ratio=0.07)
+    rec = tmp_path / "other.mcap"
+    record(SyntheticNI9234(SyntheticConfig(duration_s=10.0, lumped=true)), rec)
+    res = validate_recording(rec, out_dir=tmp_path / "v", calibrate=True, report=False)
+    assert res.overall == "fail"  # the seed preset misses the harmonics by ~35 %
+    assert any(m.kind == "harmonic_amplitude" for m in res.score.failed())
+    cal = res.calibration
+    assert cal is not None
+    fitted = {p["name"]: p for p in cal["parameters"]}
+    for name in ("mesh_stiffness_amplitude_n_per_m", "support_damping_ratio"):
+        p = fitted[name]
+        # within 3 sigma of the truth plus 3 % (noise of 0.05 m/s^2 on lines of 0.4..15 m/s^2)
+        assert abs(p["fitted"] - getattr(true, name)) <= 3 * p["std"] + 0.03 * getattr(true, name)
+    assert cal["cost_after"] < 0.05 * cal["cost_before"]
+    assert cal["score_before"]["overall"] == "fail"
+    assert cal["score_after"]["overall"] == "pass"
+    assert math.isfinite(cal["parameters"][0]["std"])
