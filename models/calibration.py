@@ -67,6 +67,19 @@ class CalibrationResult:
     free: tuple[str, ...]
     n_starts: int
 
+    def to_pandas(self) -> Any:
+        """One row per mode: target and fitted frequency (Hz) and the relative error."""
+        import pandas as pd
+
+        return pd.DataFrame(
+            {
+                "target_hz": self.targets_hz,
+                "fitted_hz": self.frequencies_hz,
+                "relative_error": self.relative_error,
+            },
+            index=pd.Index(np.arange(1, 7), name="mode"),
+        )
+
 
 def _with(p0: LumpedParams, names: Sequence[str], values: FloatArray) -> LumpedParams:
     changes: dict[str, Any] = {n: float(v) for n, v in zip(names, values, strict=True)}

@@ -456,6 +456,25 @@ class SteadyState:
         """Peak-to-peak per DOF over one period (``x_p_um`` ..., ``theta_p_rad``)."""
         return self.to_response(1, points_per_period).peak_to_peak()
 
+    def to_pandas(self) -> Any:
+        """One row per harmonic n: frequency, peak amplitude and phase per DOF and of F_p.
+
+        Columns ``frequency_hz``, ``<dof>_amplitude`` (m or rad), ``<dof>_phase_rad``,
+        ``mesh_force_amplitude_n``, ``mesh_force_phase_rad``; n = 0 holds the means.
+        """
+        import pandas as pd
+
+        from models.response import DOF_NAMES
+
+        n = np.arange(self.n_harmonics + 1)
+        cols: dict[str, Any] = {"frequency_hz": n * self.mesh_frequency_hz}
+        for i, name in enumerate(DOF_NAMES):
+            cols[f"{name}_amplitude"] = np.abs(self.harmonics[i])
+            cols[f"{name}_phase_rad"] = np.angle(self.harmonics[i])
+        cols["mesh_force_amplitude_n"] = np.abs(self.mesh_force_harmonics)
+        cols["mesh_force_phase_rad"] = np.angle(self.mesh_force_harmonics)
+        return pd.DataFrame(cols, index=pd.Index(n, name="harmonic"))
+
 
 def _hb_solve(
     sys_: LumpedSystem, f_m: float, load_torque_nm: float, n_h: int

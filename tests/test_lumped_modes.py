@@ -112,6 +112,9 @@ def test_calibration_reproduces_the_shipped_preset() -> None:
     assert res.rms_log_error == pytest.approx(0.0195, abs=5e-4)  # planning note: 0.0195
     assert np.all(np.abs(res.relative_error[1:5]) < 2e-3)
     assert 0.04 < res.relative_error[5] < 0.05
+    table = res.to_pandas()
+    assert_allclose(table["target_hz"].to_numpy(), TABLE2)
+    assert_allclose(table["fitted_hz"].to_numpy(), modes(PAIR, fitted).natural_frequencies_hz)
 
 
 def test_calibration_recovers_known_parameters() -> None:

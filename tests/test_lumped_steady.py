@@ -210,6 +210,11 @@ def test_interface_shapes_and_conventions() -> None:
     assert_allclose(np.abs(spec[:, 1]), np.abs(ss.harmonics[:, 1]), rtol=1e-9, atol=1e-18)
     assert seed_bench_params() == LumpedParams()
     assert not ss.contact_loss and not ss.unstable
+    df = ss.to_pandas()
+    assert list(df.index) == list(range(9))
+    assert_allclose(df["frequency_hz"].to_numpy(), n * ss.mesh_frequency_hz)
+    assert_allclose(df["y_p_amplitude"].to_numpy(), np.abs(ss.harmonics[1]))
+    assert_allclose(df.loc[0, "mesh_force_amplitude_n"], ss.mesh_force_harmonics[0].real)
 
 
 def test_contact_loss_and_stability_flags() -> None:
