@@ -88,7 +88,8 @@ def main(quick: bool) -> int:
     speed = getattr(result, "speed_rpm", float("nan"))
     print(
         f"analysed {total_s:g} s x 4 channels; speed {speed:.4f} rpm (truth 800); "
-        f"runs {', '.join(f'{t:.2f}' for t in times)} s"
+        f"runs {', '.join(f'{t:.2f}' for t in times)} s wall, "
+        f"{', '.join(f'{t:.2f}' for t in cpu)} s CPU (integration on a 2nd thread)"
     )
 
     # Baseline: the same samples in memory, scipy.signal.welch per channel.
@@ -96,19 +97,22 @@ def main(quick: bool) -> int:
 
     n_total = int(total_s * FS)
     reps = -(-n_total // pool.shape[1])
-    base_times = []
+    base_times, base_cpu = [], []
     for _ in range(repeats):
-        elapsed = 0.0
+        elapsed = used = 0.0
         for c in range(4):
             x = np.tile(pool[c], reps)[:n_total]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             scipy.signal.welch(x, fs=FS, window="hann", nperseg=32768, noverlap=16384)
             elapsed += time.perf_counter() - t0
+            used += time.process_time() - c0
             del x
         base_times.append(elapsed)
+        base_cpu.append(used)
     t_base = statistics.median(base_times)
     print(
-        f"baseline scipy.signal.welch in memory (4 channels): {t_base:.2f} s; "
+        f"baseline scipy.signal.welch in memory (4 channels): {t_base:.2f} s wall, "
+        f"{statistics.median(base_cpu):.2f} s CPU; "
         f"ratio ours/welch = {t_ours / t_base:.2f}"
     )
 

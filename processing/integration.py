@@ -5,9 +5,9 @@ Butterworth high-pass after each integration,
 
     v = HP(I(a)),  d = HP(I(v)),   I: y[n] = y[n-1] + (x[n] + x[n-1]) / (2 fs)
 
-the trapezoid as a running sum and the high-pass as ``scipy.signal.sosfilt``, both causal
-and stateful, so arbitrarily long records are integrated block by block with identical
-results. A DC offset in ``a`` integrates to a
+run as one ``scipy.signal.sosfilt`` cascade per quantity (the trapezoid is the first-order
+section ``[1/2fs, 1/2fs, 0, 1, -1, 0]``), causal and stateful, so arbitrarily long records
+are integrated block by block with identical results. A DC offset in ``a`` integrates to a
 ramp that the (order >= 2) high-pass removes, so no high-pass is needed before the first
 integration.
 
@@ -93,12 +93,13 @@ class TimeIntegrator:
         self.fs = float(fs)
         self.highpass_hz = float(highpass_hz)
         self.order = int(order)
-        self._hp = scipy.signal.butter(order, highpass_hz, btype="highpass", fs=fs, output="sos")
-        self._zi_v = np.zeros((self._hp.shape[0], n_channels, 2))
+        hp = scipy.signal.butter(order, highpass_hz, btype="highpass", fs=fs, output="sos")
+        # The trapezoid y[n] = y[n-1] + (x[n] + x[n-1]) / (2 fs) as a first-order section:
+        # one sosfilt call per quantity (its cost hardly depends on the number of sections).
+        trap = np.array([[0.5 / fs, 0.5 / fs, 0.0, 1.0, -1.0, 0.0]])
+        self._sos = np.vstack([trap, hp])
+        self._zi_v = np.zeros((self._sos.shape[0], n_channels, 2))
         self._zi_d = np.zeros_like(self._zi_v)
-        # Trapezoid state: last input sample and last integral value, per channel and stage.
-        self._last_in = np.zeros((2, n_channels))
-        self._last_out = np.zeros((2, n_channels))
         self.n_channels = n_channels
 
     @property
@@ -111,27 +112,9 @@ class TimeIntegrator:
     def process(self, acc: NDArray[np.floating]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Integrate the next block ``(n_channels, n)``; returns (velocity, displacement)."""
         a = np.asarray(acc, dtype=np.float64)
-        if a.shape[-1] == 0:
-            return a.copy(), a.copy()
-        v, self._zi_v = scipy.signal.sosfilt(
-            self._hp, self._trapezoid(a, 0), axis=-1, zi=self._zi_v
-        )
-        d, self._zi_d = scipy.signal.sosfilt(
-            self._hp, self._trapezoid(v, 1), axis=-1, zi=self._zi_d
-        )
+        v, self._zi_v = scipy.signal.sosfilt(self._sos, a, axis=-1, zi=self._zi_v)
+        d, self._zi_d = scipy.signal.sosfilt(self._sos, v, axis=-1, zi=self._zi_d)
         return v, d
-
-    def _trapezoid(self, x: NDArray[np.float64], stage: int) -> NDArray[np.float64]:
-        """y[n] = y[n-1] + (x[n] + x[n-1]) / (2 fs), continued from the previous block."""
-        s = x.copy()
-        s[:, 1:] += x[:, :-1]
-        s[:, 0] += self._last_in[stage]
-        np.cumsum(s, axis=-1, out=s)
-        s *= 0.5 / self.fs
-        s += self._last_out[stage][:, None]
-        self._last_in[stage] = x[:, -1]
-        self._last_out[stage] = s[:, -1]
-        return s
 
     def settle_samples(self) -> int:
         """Samples after which the start transient has decayed below 1e-3 (rule of thumb)."""
