@@ -124,7 +124,7 @@ def read_tdms(path: Path, *, group: str | None = None) -> ImportedTable:
     from nptdms import TdmsFile
 
     try:
-        tdms = TdmsFile.open(path)
+        tdms = TdmsFile.open(path, raw_timestamps=True)
     except (ValueError, KeyError, OSError, EOFError) as exc:
         if isinstance(exc, FileNotFoundError):
             raise
@@ -155,9 +155,7 @@ def read_tdms(path: Path, *, group: str | None = None) -> ImportedTable:
         props.update({k: v for k, v in obj.properties.items() if k in _PROPERTY_KEYS})
     first = channels[0].properties
     fs = 1.0 / float(first["wf_increment"]) if "wf_increment" in first else None
-    start = None
-    if "wf_start_time" in first:
-        start = int(np.datetime64(first["wf_start_time"], "ns").astype(np.int64))
+    start = _tdms_time_ns(first["wf_start_time"]) if "wf_start_time" in first else None
 
     def read(lo: int, hi: int) -> NDArray[np.floating]:
         return np.stack([np.asarray(c[lo:hi], dtype=np.float64) for c in channels])
@@ -171,6 +169,17 @@ def read_tdms(path: Path, *, group: str | None = None) -> ImportedTable:
         start_time_ns=start,
         properties=props,
     )
+
+
+_TDMS_EPOCH_S = 2_082_844_800  # 1904-01-01 (LabVIEW epoch) to 1970-01-01, in s
+
+
+def _tdms_time_ns(value: Any) -> int:
+    """ns since 1970 of a TDMS timestamp (raw seconds + 2^-64 fractions, rounded to 1 ns)."""
+    if hasattr(value, "second_fractions"):
+        frac_ns = (int(value.second_fractions) * 10**9 + 2**63) >> 64
+        return (int(value.seconds) - _TDMS_EPOCH_S) * 10**9 + frac_ns
+    return int(np.datetime64(value, "ns").astype(np.int64))
 
 
 _HEADER_UNIT = re.compile(r"^\s*(?P<name>[^\[\]]+?)\s*\[(?P<unit>[^\]]+)\]\s*$")
