@@ -83,3 +83,25 @@ def test_cli_trend_json(fleet: Path, capsys: pytest.CaptureFixture[str]) -> None
     assert len(pd.read_parquet(fleet)) == 10
     assert main(["batch", "trend", str(fleet.parent / "nothing")]) == 2
     assert "No such dataset directory" in capsys.readouterr().err
+
+
+def test_rerun_trend_holds_one_scalar_per_run(fleet: Path, tmp_path: Path) -> None:
+    pytest.importorskip("datafusion")  # RrdReader needs rerun-sdk[catalog]
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    from gearbench.batch.trend import write_trend_rrd
+
+    t = trend_table(fleet, features=["velocity_rms"])
+    rrd = write_trend_rrd(t, tmp_path / "fleet.rrd")
+    got: dict[str, pa.Table] = {}
+    for chunk in RrdReader(rrd).stream().to_chunks():
+        if not chunk.is_static and str(chunk.entity_path).startswith("/fleet/velocity_rms/"):
+            got[str(chunk.entity_path)] = pa.Table.from_batches([chunk.to_record_batch()])
+    assert sorted(got) == ["/fleet/velocity_rms/gear_x", "/fleet/velocity_rms/pinion_x"]
+    tbl = got["/fleet/velocity_rms/gear_x"]
+    assert tbl["run_number"].to_pylist() == [1, 2, 3, 4, 5]
+    values = [v[0] for v in tbl["Scalars:scalars"].to_pylist()]
+    assert values == [1.0, 11.0, 21.0, 31.0, 41.0]  # exact: written as float64
+    starts = pd.to_datetime(tbl["start_time"].to_pylist(), utc=True)
+    assert list(starts) == list(t[t["channel"] == "gear_x"]["start_time"])

@@ -69,6 +69,7 @@ PARTITION_SCHEMA = pa.schema([pa.field(k, pa.string()) for k in PARTITION_KEYS])
 
 _PART_RE = re.compile(r"^part-([0-9a-f]{8,64})\.parquet$")
 _VALUE_RE = re.compile(r"^[A-Za-z0-9_.+-]+$")
+_PART_GLOB = "/".join(f"{k}=*" for k in PARTITION_KEYS) + "/part-*.parquet"
 
 
 def file_schema(extra: pa.Schema | None = None) -> pa.Schema:
@@ -128,9 +129,8 @@ def done_keys(root: str | Path) -> set[str]:
     base = Path(root)
     if not base.is_dir():
         return set()
-    pattern = "/".join(f"{k}=*" for k in PARTITION_KEYS) + "/part-*.parquet"
     keys = set()
-    for p in base.glob(pattern):
+    for p in base.glob(_PART_GLOB):
         m = _PART_RE.match(p.name)
         if m:
             keys.add(m.group(1))
@@ -142,10 +142,13 @@ def open_dataset(root: str | Path) -> pads.Dataset:
     base = Path(root)
     if not base.is_dir():
         raise FileNotFoundError(2, "No such dataset directory", str(base))
+    # the run files only (an explicit list): a stray file in the directory cannot break reading
+    files = sorted(str(p) for p in base.glob(_PART_GLOB) if _PART_RE.match(p.name))
     return pads.dataset(
-        base,
+        files,
         format="parquet",
         partitioning=pads.partitioning(PARTITION_SCHEMA, flavor="hive"),
+        partition_base_dir=str(base),
     )
 
 

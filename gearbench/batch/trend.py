@@ -196,3 +196,50 @@ def _cell(v: object) -> str:
     if isinstance(v, float):
         return f"{v:.6g}"
     return str(v)
+
+
+RUN_LEVEL_ENTITY = "run_level"  # entity path part for channel "*"
+
+
+def write_trend_rrd(table: pd.DataFrame, path: str | Path) -> Path:
+    """Save the trend rows as a Rerun recording (``.rrd``); return the path.
+
+    Entities ``/fleet/<feature>/<channel>`` (channel ``*`` is ``run_level``) hold one scalar per
+    run on the timelines ``run_number`` (sequence) and ``start_time`` (timestamp, when the runs
+    have one); ``/fleet/runs`` is a text log of run id, fault and speed per run. Everything is
+    sent with ``send_columns`` (one call per entity).
+    """
+    import numpy as np
+    import rerun as rr
+
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream("gearbench_fleet")
+    rec.save(out)
+    has_time = bool(table["start_time"].notna().all())
+
+    def indexes(rows: pd.DataFrame) -> list[Any]:
+        idx = [rr.TimeColumn("run_number", sequence=rows["run_number"].to_numpy(np.int64))]
+        if has_time:
+            ns = rows["start_time"].dt.tz_convert(None).to_numpy("datetime64[ns]")
+            idx.append(rr.TimeColumn("start_time", timestamp=ns))
+        return idx
+
+    for (feature, channel), rows in table.groupby(["feature", "channel"], sort=True):
+        rows = rows.sort_values("run_number", kind="stable")
+        part = RUN_LEVEL_ENTITY if channel == "*" else str(channel)
+        entity = rr.new_entity_path(["fleet", str(feature), part])
+        rec.send_columns(
+            entity,
+            indexes=indexes(rows),
+            columns=rr.Scalars.columns(scalars=rows["value"].to_numpy(np.float64)),
+        )
+    runs = table.drop_duplicates("run_number").sort_values("run_number", kind="stable")
+    text = [
+        f"run {r.run_number}: {r.run_id} ({r.source}, {r.fault}, {r.speed_rpm:g} rpm)"
+        for r in runs.itertuples(index=False)
+    ]
+    rec.send_columns("/fleet/runs", indexes=indexes(runs), columns=rr.TextLog.columns(text=text))
+    rec.flush()
+    rec.disconnect()
+    return out

@@ -124,6 +124,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="time",
         help="x axis: start time, run number or speed (default: time)",
     )
+    t.add_argument(
+        "--rrd", default=None, metavar="OUT.rrd", help="also save the trend as a Rerun recording"
+    )
     t.add_argument("--json", action="store_true", help="print the plotted rows as JSON")
 
 
@@ -201,17 +204,19 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _trend(args: argparse.Namespace) -> int:
-    from gearbench.batch.trend import trend_table, write_trend_html
+    from gearbench.batch.trend import trend_table, write_trend_html, write_trend_rrd
     from gearbench.cli.output import print_json
 
     table = trend_table(args.dataset, features=args.feature, channels=args.channel)
     out = Path(args.output) if args.output else Path(args.dataset) / "_trend.html"
     write_trend_html(table, out, by=args.by, title=f"Fleet trend: {args.dataset}")
+    rrd = write_trend_rrd(table, args.rrd) if args.rrd else None
     n_runs = int(table["run_number"].nunique())
     if args.json:
         print_json(
             {
                 "html": str(out),
+                "rrd": str(rrd) if rrd else None,
                 "n_runs": n_runs,
                 "features": list(dict.fromkeys(table["feature"])),
                 "rows": table.assign(start_time=table["start_time"].astype(str)).to_dict(
@@ -220,5 +225,6 @@ def _trend(args: argparse.Namespace) -> int:
             }
         )
     else:
-        print(f"trend of {n_runs} runs, {table['feature'].nunique()} features -> {out}")
+        extra = f" and {rrd}" if rrd else ""
+        print(f"trend of {n_runs} runs, {table['feature'].nunique()} features -> {out}{extra}")
     return 0
