@@ -274,6 +274,17 @@ class AnalysisResult:
                 "averages": self.averages,
                 "amplitude": "peak, m/s^2",
             },
+            "speed_track": {
+                "segments": int(self.speed_track_rpm.size),
+                "min_rpm": num(float(self.speed_track_rpm.min()))
+                if self.speed_track_rpm.size
+                else None,
+                "max_rpm": num(float(self.speed_track_rpm.max()))
+                if self.speed_track_rpm.size
+                else None,
+                "method": "per-segment peak of the mesh search band (median over channels), "
+                "parabolic interpolation",
+            },
             "velocity_band_hz": list(self.settings.velocity_band_hz),
             "integration": {
                 "method": "trapezoidal rule + causal Butterworth high-pass after each "

@@ -207,6 +207,11 @@ def test_a_run_up_is_flagged_as_unsteady_and_tsa_skipped() -> None:
     x = (20 * np.cos(ZP * theta))[None, :].astype(np.float32)
     res = _analyze(x, 8192)
     assert any("speed not steady" in w for w in res.warnings)
+    track = res.to_dict()["speed_track"]
+    # Segment centres at 2..22 s of the 780 -> 820 rpm ramp: about 782 and 818 rpm
+    # (parabolic peak interpolation on a line smeared over 4 s: 1 rpm).
+    assert track["min_rpm"] == pytest.approx(780 + 40 * 2 / 24, abs=1.0)
+    assert track["max_rpm"] == pytest.approx(780 + 40 * 22 / 24, abs=1.0)
     assert not any(f.startswith("fm4") for f in res.features["feature"])
 
 
