@@ -32,7 +32,11 @@ def _executor_options(p: argparse.ArgumentParser) -> None:
         help="local: in this process (default); dask: a LocalCluster here, or --scheduler",
     )
     g.add_argument(
-        "--workers", type=int, default=None, help="LocalCluster worker processes (default: cores)"
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="LocalCluster worker processes (default: cores)",
     )
     g.add_argument(
         "--scheduler",
@@ -67,16 +71,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --validate: per-run validation reports, DIR/<key>/ (default: DATASET-reports)",
     )
     g = a.add_argument_group("analysis (as in gearbench analyze)")
-    g.add_argument("--pinion-teeth", type=int, default=None, help="default: each recording's")
-    g.add_argument("--gear-teeth", type=int, default=None, help="default: each recording's")
+    g.add_argument(
+        "--pinion-teeth", type=int, default=None, metavar="Z", help="default: each recording's"
+    )
+    g.add_argument(
+        "--gear-teeth", type=int, default=None, metavar="Z", help="default: each recording's"
+    )
     speed = g.add_mutually_exclusive_group()
-    speed.add_argument("--rpm", type=float, default=None, help="nominal pinion speed (rpm)")
+    speed.add_argument(
+        "--rpm", type=float, default=None, metavar="N", help="nominal pinion speed (rpm)"
+    )
     speed.add_argument(
         "--search-speed", action="store_true", help="estimate the speed, ignore the recorded one"
     )
-    g.add_argument("--segment-s", type=float, default=None, help="spectral segment (s, default 4)")
-    g.add_argument("--harmonics", type=int, default=None, help="mesh harmonics (default 3)")
-    g.add_argument("--sidebands", type=int, default=None, help="sideband orders (default 3)")
+    g.add_argument(
+        "--segment-s", type=float, default=None, metavar="S", help="spectral segment (s, default 4)"
+    )
+    g.add_argument(
+        "--harmonics", type=int, default=None, metavar="N", help="mesh harmonics (default 3)"
+    )
+    g.add_argument(
+        "--sidebands", type=int, default=None, metavar="N", help="sideband orders (default 3)"
+    )
     g.add_argument(
         "--machine-class", choices=("I", "II", "III", "IV"), default=None, help="ISO class"
     )
