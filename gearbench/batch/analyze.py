@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -242,6 +242,8 @@ def analyze_batch(
     """
     t0 = time.perf_counter()
     options = options or AnalyzeOptions()
+    if options.reports_dir is not None:  # workers may run elsewhere: give them an absolute path
+        options = replace(options, reports_dir=str(Path(options.reports_dir).resolve()))
     recordings = collect_recordings(paths)
     check_manifest(dataset, "analyze", options.manifest())
     jobs, failed = plan_jobs(recordings, options)
