@@ -200,7 +200,12 @@ class LumpedSystem:
     kernel: FloatArray
     mean_mesh_stiffness_n_per_m: float
     mesh_damping_n_s_per_m: float
-    _grid: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        # the last kernel grid used (not a field: results that hold the system stay small
+        # when serialised); the grids themselves are memoised by _kernel_grid
+        self._grid: dict[str, Any]
+        object.__setattr__(self, "_grid", {})
 
     @property
     def base_radii_m(self) -> tuple[float, float]:
