@@ -198,22 +198,20 @@ class Modulation:
             b = b + index * np.sin(order * thetas[int(shaft)] + phase)
         return np.asarray((1.0 + a) * self.window(thetas[0]) * np.exp(1j * k * b))
 
-    def sideband_coefficients(
-        self, k: int, n_max: int, *, n_grid_p: int = 1024, n_grid_g: int = 64
+    def fourier_coefficients(
+        self, k: int, *, n_grid_p: int = 1024, n_grid_g: int = 64
     ) -> NDArray[np.complex128]:
         """Fourier coefficients c[n_p, n_g] of :meth:`envelope` over both shaft angles.
 
-        ``envelope = sum c[n_p, n_g] exp(i (n_p theta_p + n_g theta_g))``. Returned as an array
-        of shape (2 n_max + 1, 2 n_max + 1) indexed by n + n_max. The grid resolves the
-        fault window (about 2 pi epsilon / z_p wide) with ``n_grid_p`` points per revolution.
+        ``envelope = sum c[n_p, n_g] exp(i (n_p theta_p + n_g theta_g))``, returned as the
+        (n_grid_p, n_grid_g) FFT array: c[n_p, n_g] is at index (n_p mod n_grid_p,
+        n_g mod n_grid_g). The grid must resolve the fault window (about 2 pi epsilon / z_p
+        wide) and the orders asked for (|n_p| < n_grid_p / 2).
         """
         tp = 2.0 * np.pi * np.arange(n_grid_p) / n_grid_p
         tg = 2.0 * np.pi * np.arange(n_grid_g) / n_grid_g
         env = self.envelope(k, tp[:, None], tg[None, :])
-        c = np.fft.fft2(env) / (n_grid_p * n_grid_g)
-        idx_p = np.arange(-n_max, n_max + 1) % n_grid_p
-        idx_g = np.arange(-n_max, n_max + 1) % n_grid_g
-        return np.asarray(c[np.ix_(idx_p, idx_g)])
+        return np.asarray(np.fft.fft2(env) / (n_grid_p * n_grid_g))
 
 
 def build_modulation(

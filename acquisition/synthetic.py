@@ -796,10 +796,13 @@ def predict_sensor_lines(
 
     Notes
     -----
-    Line amplitude = |L_ck c_k[n_p, n_g]| J0(f_line eps / f_fluct) |H_card(f_line)|, with L_ck
-    the model line through :mod:`acquisition.transfer`, c_k the Fourier coefficients of the
-    run-out/fault modulation over both shaft angles and the Bessel factor the carrier loss to
-    the speed fluctuation. The chip fault's impact ringing is broadband and not included.
+    Line amplitude = |sum_k' (L_ck' g_k' c_k'[n_p + (k - k') z_p, n_g]
+    + conj(L_ck' g_k' c_k'[-n_p - (k + k') z_p, -n_g]))| J0(f_line eps / f_fluct)
+    |H_card(f_line)|, with L_ck the model line through :mod:`acquisition.transfer`, g_k the
+    Nyquist taper, c_k the Fourier coefficients of the run-out/fault modulation over both shaft
+    angles (a local fault spreads harmonic k', and its negative-frequency image, onto the lines
+    of harmonic k) and the Bessel factor the carrier loss to the speed fluctuation. The chip
+    fault's impact ringing is broadband and not included.
     """
     if not isinstance(n_harmonics, int) or n_harmonics < 1:
         raise ConfigurationError(f"n_harmonics must be an integer >= 1, got {n_harmonics!r}")
@@ -817,28 +820,47 @@ def predict_sensor_lines(
     stream = StreamDescription(fs_hz=fs, channels=config.channels)
     card = CardChain(stream, config.card) if card_response else None
     out: dict[str, list[tuple[str, float, float]]] = {c.name: [] for c in config.channels}
-    n_k = min(n_harmonics, plan.lines.shape[1])
+    n_all = plan.lines.shape[1]  # every harmonic below Nyquist contributes
+    n_k = min(n_harmonics, n_all)
+    zp = plan.teeth_pinion
+    # a local fault spreads each harmonic over many pinion orders, so the line at
+    # (k z_p + n) f_p also receives harmonic k' at pinion order n + (k - k') z_p, and the
+    # negative-frequency image of harmonic k' at order -n - (k + k') z_p
+    n_grid_p = 1 << max(10, math.ceil(math.log2(4 * (n_all + 1) * zp + 4 * n_sidebands)))
+    coefs = [
+        plan.modulation.fourier_coefficients(kk, n_grid_p=n_grid_p) for kk in range(1, n_all + 1)
+    ]
+    tapers = []
+    for kk in range(1, n_all + 1):
+        fk = kk * f_m / fs
+        tapers.append(
+            0.5 * (1.0 + math.cos(math.pi * (fk - _TAPER_LO) / (_TAPER_HI - _TAPER_LO)))
+            if fk > _TAPER_LO
+            else 1.0
+        )
     for k in range(1, n_k + 1):
-        coef = plan.modulation.sideband_coefficients(k, n_sidebands)
-        mid = n_sidebands
-        entries: list[tuple[str, float, complex]] = [(f"h{k}", k * f_m, coef[mid, mid])]
+        entries: list[tuple[str, float, int, int]] = [(f"h{k}", k * f_m, 0, 0)]
         for n in range(1, n_sidebands + 1):
             entries += [
-                (f"h{k}+{n}p", k * f_m + n * f_p, coef[mid + n, mid]),
-                (f"h{k}-{n}p", k * f_m - n * f_p, coef[mid - n, mid]),
-                (f"h{k}+{n}g", k * f_m + n * f_g, coef[mid, mid + n]),
-                (f"h{k}-{n}g", k * f_m - n * f_g, coef[mid, mid - n]),
+                (f"h{k}+{n}p", k * f_m + n * f_p, n, 0),
+                (f"h{k}-{n}p", k * f_m - n * f_p, -n, 0),
+                (f"h{k}+{n}g", k * f_m + n * f_g, 0, n),
+                (f"h{k}-{n}g", k * f_m - n * f_g, 0, -n),
             ]
-        fk = k * f_m / fs
-        taper = 1.0
-        if fk > _TAPER_LO:
-            taper = 0.5 * (1.0 + math.cos(math.pi * (fk - _TAPER_LO) / (_TAPER_HI - _TAPER_LO)))
         freqs = np.array([e[1] for e in entries])
-        gain = np.abs(j0(freqs * eps / f_fl)) * taper
+        gain = np.abs(j0(freqs * eps / f_fl))
         if card is not None:
             gain = gain * np.abs(card.frequency_response(freqs))
         for ci, ch in enumerate(config.channels):
-            line = plan.lines[ci, k - 1, 0]
-            for (label, f, cf), g in zip(entries, gain, strict=True):
-                out[ch.name].append((label, float(f), float(abs(line * cf) * g)))
+            for (label, f, n_p, n_g), g in zip(entries, gain, strict=True):
+                total = 0j
+                for kk in range(1, n_all + 1):
+                    ck = coefs[kk - 1]
+                    n_gg = ck.shape[1]
+                    lk = plan.lines[ci, kk - 1, 0] * tapers[kk - 1]
+                    # Re(L c e^{i m theta}) puts L c at +m and conj(L c) at -m: both can land here
+                    pos = ck[(n_p + (k - kk) * zp) % n_grid_p, n_g % n_gg]
+                    neg = ck[(-n_p - (k + kk) * zp) % n_grid_p, -n_g % n_gg]
+                    total += lk * pos + np.conj(lk * neg)
+                out[ch.name].append((label, float(f), float(abs(total) * g)))
     return out

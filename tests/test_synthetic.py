@@ -138,9 +138,20 @@ def test_mesh_frequency_and_shaft_sidebands_with_default_noise() -> None:
             assert a > amp[ch, i - 3] and a > amp[ch, i + 3]
 
 
-def test_line_amplitudes_equal_predict_sensor_lines() -> None:
-    freqs, amp = spectrum(CLEAN)
-    pred = predict_sensor_lines(CLEAN, n_harmonics=4, n_sidebands=2)
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        CLEAN,
+        dataclasses.replace(CLEAN, transfer=TransferParams(resonance_hz=2200.0)),
+        dataclasses.replace(CLEAN, fault="tooth_crack"),
+        dataclasses.replace(CLEAN, fault="misalignment"),
+        dataclasses.replace(CLEAN, fault="eccentricity_gear"),
+    ],
+    ids=["healthy", "resonance", "crack", "misalignment", "eccentricity_gear"],
+)
+def test_line_amplitudes_equal_predict_sensor_lines(cfg: SyntheticConfig) -> None:
+    freqs, amp = spectrum(cfg)
+    pred = predict_sensor_lines(cfg, n_harmonics=4, n_sidebands=2)
     assert list(pred) == [c.name for c in DEFAULT_CHANNELS]
     labels = [lab for lab, _, _ in pred["pinion_y"]]
     assert labels[:5] == ["h1", "h1+1p", "h1-1p", "h1+1g", "h1-1g"]
@@ -149,10 +160,10 @@ def test_line_amplitudes_equal_predict_sensor_lines() -> None:
         for _label, f, a in lines:
             got = line(freqs, amp, f)[ci]
             if a > 1e-3:
-                # on-bin lines, no noise: the FFT amplitude equals the prediction up to the
-                # second-order shaft cross terms (amplitude of order m_p m_g / 4 ~ 1e-3 of the
-                # carrier) that fall 1 bin apart from no predicted line; 24-bit steps are far
-                # smaller. Measured deviation < 1e-4; 2e-3 allows for the cross terms.
+                # on-bin lines, no noise: the FFT amplitude equals the prediction (same chain;
+                # the prediction's modulation spectrum comes from a 2-D FFT on a grid, the
+                # signal from the compiled kernel). Measured deviation < 1e-4 relative;
+                # 2e-3 / 2e-5 m/s^2 leave room for 24-bit steps and grid resolution.
                 assert got == pytest.approx(a, rel=2e-3, abs=2e-5), (_label, f)
                 checked += 1
     assert checked >= 60
