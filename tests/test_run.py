@@ -233,3 +233,18 @@ def test_summary_table_lists_metrics_verdicts_and_files(healthy: JobResult) -> N
     # 4 channels x 3 harmonics x 3 orders x 2 sides x 2 shafts
     assert "sidebands: lumped: 144 scored, 0 fail" in text
     assert str(healthy.files["html"]) in text
+
+
+def test_run_says_which_stages_are_not_built(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import gearbench.pipeline as pl
+
+    stages = dict(pl.STAGE_MODULES)
+    stages["contact model"] = ("models.no_such_contact_module",)
+    monkeypatch.setattr(pl, "STAGE_MODULES", stages)
+    assert main(["run"]) == 1  # issue 2: say so and exit 1, do not pretend
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["gearbench run: stages not built yet: contact model"]
+    # without that model the job does not need the stage
+    assert pl.missing_stages(("lumped",)) == []

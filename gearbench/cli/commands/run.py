@@ -18,7 +18,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--torque", type=float, default=165.0, help="load torque on the gear (N m), default 165"
     )
-    parser.add_argument("--fault", default="healthy", help="fault scenario (default: healthy)")
+    from acquisition.faults import FAULTS
+
+    parser.add_argument(
+        "--fault", default="healthy", help=f"fault scenario: {', '.join(FAULTS)} (default: healthy)"
+    )
     parser.add_argument(
         "--duration", type=float, default=10.0, help="length of the run (s), default 10"
     )
