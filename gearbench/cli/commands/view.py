@@ -83,6 +83,13 @@ def run(args: argparse.Namespace) -> int:
     lines = {r.model: sensor_lines(r, channels, md) for r in models}
 
     viewer = WebViewer().start() if args.serve else None
+    if viewer is not None:
+        import signal
+
+        def _stop(signum: int, frame: object) -> None:
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGTERM, _stop)  # so the served viewer is stopped on SIGTERM too
     try:
         summary = log_recording(
             rec_path,
