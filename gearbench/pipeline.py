@@ -370,6 +370,7 @@ def _report_data(
     stages: Sequence[tuple[str, str, float]],
     calibration: dict[str, Any] | None,
     extra_meta: dict[str, Any],
+    extra_provenance: dict[str, Any] | None = None,
 ) -> Any:
     from gearbench.predict import mesh_phase_alignment
     from gearbench.report import ChannelTrace, ReportData, SpectrumView
@@ -460,6 +461,7 @@ def _report_data(
         "models": {r.name: _plain(r.params) for r in runs},
         "model info": {r.name: r.prediction.info for r in runs},
         "tolerances": sc.tolerances.to_dict(),
+        **(extra_provenance or {}),
     }
     return ReportData(
         title=f"gearbench validation: {title}",
@@ -600,6 +602,12 @@ def _validate(
                 stages.done,
                 cal_dict,
                 {"recording": str(path)},
+                {
+                    "measured noise floor (m/s^2 RMS)": dict(
+                        zip(stream.channel_names, measured_noise_floor(analysis), strict=True)
+                    ),
+                    "bench (synthetic configuration of the predictions)": _plain(bench.config),
+                },
             )
             rf = write_report(data, out_dir)
             files["html"] = rf.html
