@@ -474,9 +474,32 @@ def _report_data(
         calibration=calibration,
         provenance=provenance,
         features=features,
-        warnings=tuple(analysis.warnings),
+        warnings=tuple(analysis.warnings) + tuple(validation_warnings(analysis, metadata)),
         stages=tuple(stages),
     )
+
+
+def validation_warnings(analysis: Any, metadata: Any) -> list[str]:
+    """What makes a steady-state comparison doubtful for this recording."""
+    out = []
+    track = np.asarray(getattr(analysis, "speed_track_rpm", np.zeros(0)), dtype=float)
+    track = track[np.isfinite(track)]
+    if track.size > 1:
+        mid = float(np.median(track))
+        spread = float(track.max() - track.min())
+        if mid > 0 and spread > 0.02 * mid:
+            out.append(
+                f"speed varies by {spread:.0f} rpm ({100 * spread / mid:.0f} %) over the record: "
+                "the models are steady-state predictions at "
+                f"{metadata.operating_point.speed_rpm:g} rpm; a run-up is not validated by them"
+            )
+    nominal = float(metadata.operating_point.speed_rpm)
+    if nominal > 0 and abs(float(analysis.speed_rpm) - nominal) > 0.01 * nominal:
+        out.append(
+            f"measured speed {float(analysis.speed_rpm):.1f} rpm differs from the recording's "
+            f"operating point {nominal:g} rpm by more than 1 %; the models use the latter"
+        )
+    return out
 
 
 def _plain(obj: Any) -> Any:
@@ -630,6 +653,7 @@ def _validate(
             for ca in analysis.channels
         },
         "models": {r.name: r.summary for r in runs},
+        "warnings": validation_warnings(analysis, metadata),
     }
     return JobResult(
         run_id=run_id or metadata.run_id or path.stem,
@@ -777,6 +801,8 @@ def format_summary(result: JobResult) -> str:
             + ", ".join(f"{m.name} [{m.model}]" for m in fails[:12])
             + (f" ... and {len(fails) - 12} more" if len(fails) > 12 else "")
         )
+    for w in result.summary.get("warnings", []):
+        lines.append(f"warning: {w}")
     lines.append("")
     stage_time = sum(t for _, _, t in result.stages)
     lines.append(f"stages: {len(result.stages)} in {stage_time:.1f} s")

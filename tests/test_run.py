@@ -248,3 +248,15 @@ def test_run_says_which_stages_are_not_built(
     assert err == ["gearbench run: stages not built yet: contact model"]
     # without that model the job does not need the stage
     assert pl.missing_stages(("lumped",)) == []
+
+
+def test_a_run_up_is_flagged_as_not_validated_by_steady_state_models(tmp_path: Path) -> None:
+    from acquisition.recording import record
+    from acquisition.synthetic import SyntheticConfig, SyntheticNI9234
+
+    rec = tmp_path / "runup.mcap"
+    record(SyntheticNI9234(SyntheticConfig(duration_s=DURATION_S, speed_profile="runup")), rec)
+    res = validate_recording(rec, out_dir=tmp_path / "v", report=False)
+    warnings = res.to_dict()["summary"]["warnings"]
+    assert any("a run-up is not validated" in w for w in warnings)
+    assert "warning: speed varies" in format_summary(res)
