@@ -472,3 +472,29 @@ def test_view_cli_errors(
     assert exc.value.code == 2
     assert cli_main(["view", str(recording), "--connect", "http://x", "--model", "none"]) == 2
     assert "rerun+http" in capsys.readouterr().err
+
+
+def test_view_of_a_truncated_recording_says_so(
+    recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from acquisition.replay import ReplaySource
+
+    cut = tmp_path / "cut.mcap"
+    raw = recording.read_bytes()
+    cut.write_bytes(raw[: len(raw) // 2])  # a recorder killed mid-run: no footer
+    readable = sum(b.n_samples for b in ReplaySource(cut).blocks())
+    out = tmp_path / "cut.rrd"
+    rc = cli_main(["view", str(cut), "--save", str(out), "--model", "none", "--json"])
+    assert rc == 0
+    cap = capsys.readouterr()
+    doc = json.loads(cap.out)
+    assert doc["truncated"] is True
+    assert 0 < doc["samples"] == readable < int(4.0 * FS)
+    events = _texts(out, paths.EVENTS)
+    assert any("truncated" in t for t in events)
+    # 2 s are shorter than one 4 s analysis segment: the views are shown, the analysis
+    # failure is reported (stderr, JSON warnings, /events), not hidden
+    assert doc["analysis"] is False
+    assert any(w.startswith("analysis not possible") for w in doc["warnings"])
+    assert "analysis not possible" in cap.err
+    assert any("analysis not possible" in t for t in events)

@@ -217,6 +217,7 @@ class BenchLogger:
         self._next_sample: int | None = None
         self._events: list[tuple[int, str, str]] = []  # (time_ns, level, text)
         self.samples_logged = 0
+        self.analysis_error: str | None = None
         self.points_logged = 0
         self.blocks_logged = 0
         self.gaps = 0

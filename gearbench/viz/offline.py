@@ -25,6 +25,7 @@ from gearbench.viz.blueprint import default_blueprint
 from gearbench.viz.logger import BenchLogger, ViewSettings
 from gearbench.viz.viewer import Sinks, WebViewer, close_recording, open_recording
 from models.response import Response
+from processing.errors import ProcessingError
 
 APPLICATION_ID = "gearbench"
 
@@ -58,6 +59,10 @@ class ViewSummary:
         Wall time of the logging (s).
     web_url, grpc_url : str or None
         Where the served viewer is.
+    truncated : bool
+        The recording had no footer (a killed recorder); what could be read was shown.
+    warnings : tuple of str
+        The analysis' warnings.
     """
 
     recording: str
@@ -74,6 +79,7 @@ class ViewSummary:
     elapsed_s: float
     web_url: str | None = None
     grpc_url: str | None = None
+    truncated: bool = False
     warnings: tuple[str, ...] = field(default_factory=tuple)
 
 
@@ -170,11 +176,23 @@ def log_source(
         logger.log_setup()
         result = analysis
         if result is None and compute_analysis:
-            result = _log_and_analyze(src, logger, analysis_settings)
+            try:
+                result = _log_and_analyze(src, logger, analysis_settings)
+            except ProcessingError as exc:
+                # The views are still worth showing; the failure is reported, not hidden.
+                logger.analysis_error = str(exc)
+                logger.event(stream.start_time_ns, "ERROR", f"analysis not possible: {exc}")
         else:
             for block in src.blocks():
                 logger.push(block)
         logger.log_events(getattr(src, "events", ()) or ())
+        if getattr(src, "truncated", False):
+            logger.event(
+                stream.start_time_ns,
+                "WARN",
+                f"recording is truncated (no footer): showing the {logger.samples_logged} "
+                "samples per channel that could be read",
+            )
     logger.log_events(events)
     logger.finish(display_spectrum=result is None)
     if result is not None:
@@ -273,7 +291,9 @@ def log_recording(
         elapsed_s=time.perf_counter() - t0,
         web_url=None if viewer is None else viewer.web_url,
         grpc_url=None if viewer is None else viewer.grpc_url,
-        warnings=tuple(getattr(result, "warnings", ()) or ()),
+        truncated=bool(getattr(source, "truncated", False)),
+        warnings=tuple(getattr(result, "warnings", ()) or ())
+        + ((f"analysis not possible: {logger.analysis_error}",) if logger.analysis_error else ()),
     )
 
 

@@ -102,6 +102,9 @@ def run(args: argparse.Namespace) -> int:
             spawn=spawn,
             settings=settings,
         )
+        for w in summary.warnings:
+            if w.startswith("analysis not possible"):
+                print(f"gearbench view: warning: {w}", file=sys.stderr)
         if args.json:
             print_json(summary)
         else:
@@ -111,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
                 else (f"min/max envelopes of {summary.decimation} samples")
             )
             print(
-                f"{rec_path}: {len(summary.channels)} channels, {summary.duration_s:.1f} s "
+                f"{rec_path}: {'truncated, ' if summary.truncated else ''}"
+                f"{len(summary.channels)} channels, {summary.duration_s:.1f} s "
                 f"({how}), analysis {'yes' if summary.analysis else 'no'}, models "
                 f"{', '.join(summary.models) or 'none'}; logged in {summary.elapsed_s:.1f} s"
             )
