@@ -6,7 +6,8 @@ lumped and contact models). Measured in the same run:
 - **cold**: ``gearbench run`` in a fresh process with ``NUMBA_CACHE_DIR`` pointing at an empty
   folder, so every ``@njit(cache=True)`` kernel compiles (what a fresh clone pays); target
   <= 60 s wall, and also reported as process CPU time (the machine is shared);
-- **warm** (baseline): the same command again with that cache filled; median of the repeats.
+- **warm** (baseline, no target): the same command again with that cache filled; median of
+  the repeats.
 
 The ratio cold / warm is the price of compilation. Each run writes to a temporary folder and
 uses the default job (800 rpm, 165 N m, 10 s, both models, report, .rrd).
@@ -76,9 +77,8 @@ def main(quick: bool) -> int:
     ok = report(
         "gearbench run, fresh clone (cold cache) wall", cold_wall, "s", "<= 60", cold_wall <= 60.0
     )
-    ok &= report(
-        "gearbench run, warm cache wall (median)", warm_wall, "s", "<= 60", warm_wall <= 60.0
-    )
+    # the warm run is the baseline (what compilation costs on top); informative only
+    print(f"{'gearbench run, warm cache wall (baseline)':<48s} {warm_wall:12.4g} s")
     return 0 if ok else 1
 
 
