@@ -801,6 +801,25 @@ def format_summary(result: JobResult) -> str:
             + ", ".join(f"{m.name} [{m.model}]" for m in fails[:12])
             + (f" ... and {len(fails) - 12} more" if len(fails) > 12 else "")
         )
+    cal = result.calibration
+    if cal:
+        lines.append("")
+        lines.append(
+            f"calibration ({cal['n_features']} harmonic amplitudes, cost "
+            f"{cal['cost_before']:.3g} -> {cal['cost_after']:.3g}):"
+        )
+        for p in cal["parameters"]:
+            lines.append(
+                f"  {p['name']:<34s} {p['initial']:.4g} -> {p['fitted']:.4g} "
+                f"+- {p['std']:.2g} {p['unit']}"
+            )
+        before, after = cal.get("score_before") or {}, cal.get("score_after") or {}
+        if before and after:
+            lines.append(
+                f"  score with the fitted parameters: {after['overall']} "
+                f"({after['n_failed']} failing; before: {before['overall']}, "
+                f"{before['n_failed']} failing)"
+            )
     for w in result.summary.get("warnings", []):
         lines.append(f"warning: {w}")
     lines.append("")
