@@ -498,3 +498,27 @@ def test_view_of_a_truncated_recording_says_so(
     assert any(w.startswith("analysis not possible") for w in doc["warnings"])
     assert "analysis not possible" in cap.err
     assert any("analysis not possible" in t for t in events)
+
+
+def test_prediction_without_response_logs_labelled_lines(
+    tmp_path: Path, rng: np.random.Generator
+) -> None:
+    # e.g. the validation pipeline's SensorPrediction.lines(): lines only, with labels
+    x = rng.standard_normal((4, 4096)).astype(np.float32)
+    src = ArraySource(x, _stream(), RunMetadata(run_id="pred"))
+    rrd = tmp_path / "pred.rrd"
+    freqs = np.array([733.3333, 746.6667])
+    amps = np.array([1.25, 0.125])
+    rec = open_recording("gearbench", "pred", Sinks(save=rrd), default_blueprint())
+    log_source(
+        src,
+        rec,
+        models=[None],
+        model_lines={"contact": {"gear_y": (freqs, amps, ["h1", "h1+1p"])}},
+    )
+    close_recording(rec)
+    f, a = _bars(rrd, paths.model_spectrum("contact", "gear_y"))
+    np.testing.assert_array_equal(f, freqs)  # stored as given (float64)
+    np.testing.assert_array_equal(a, amps)
+    text = "\n".join(_texts(rrd, paths.DETECTIONS_LOG))
+    assert "model contact gear_y h1+1p 746.67 Hz 0.125 m/s^2" in text

@@ -127,6 +127,14 @@ def sideband_label(harmonic: int, offset_order: int, shaft: str) -> str:
     return f"h{harmonic}{sign}{abs(offset_order)}{str(shaft)[:1]}"
 
 
+def _line_label(freq_hz: float, mesh_hz: float) -> str:
+    """``h2`` for a line at a mesh harmonic (within 0.1 %), else its frequency."""
+    n = round(freq_hz / mesh_hz) if mesh_hz > 0 else 0
+    if n >= 1 and abs(freq_hz - n * mesh_hz) <= 1e-3 * mesh_hz:
+        return f"h{n}"
+    return f"line {freq_hz:.2f} Hz"
+
+
 def channel_dof(channel: str) -> str | None:
     """The model DOF under a sensor channel (``pinion_x`` -> ``x_p``), or None."""
     m = re.fullmatch(r"(pinion|gear)_([xy])", channel)
@@ -556,21 +564,66 @@ class BenchLogger:
     # --- models ------------------------------------------------------------------------------
     def log_model(
         self,
-        response: Response,
+        response: Response | None,
         *,
         name: str | None = None,
-        predicted_lines: Mapping[str, tuple[FloatArray, FloatArray]] | None = None,
+        predicted_lines: Mapping[str, tuple[Any, ...]] | None = None,
         n_harmonics: int = 5,
     ) -> None:
-        """A model response: DOF displacements, mesh force and predicted spectral lines.
+        """A model: DOF displacements, mesh force and predicted spectral lines.
 
         Model time ``t_s`` is placed on the ``time`` timeline from the recording's start.
-        ``predicted_lines`` maps channel -> (frequencies Hz, peak amplitudes m/s^2) at the
-        sensors (the housing transfer); without it the gear-centre acceleration of the DOF under
-        each sensor (``pinion_x`` -> ``x_p``) is shown, and the event log says so.
+        ``predicted_lines`` maps channel -> (frequencies Hz, peak amplitudes m/s^2[, labels]) at
+        the sensors (the housing transfer); without it the gear-centre acceleration of the DOF
+        under each sensor (``pinion_x`` -> ``x_p``) is shown, and the log says so. With
+        ``response=None`` (a prediction without a time response) only the lines are logged;
+        ``name`` is then required.
         """
-        model = name or response.model
+        if response is None and (name is None or predicted_lines is None):
+            raise UsageError("a model without a response needs a name and predicted_lines")
+        model = name or (response.model if response is not None else "model")
         color = [MODEL_COLORS.get(model, (128, 128, 128))]
+        if response is not None:
+            self._log_model_traces(response, model, color)
+        lines = predicted_lines
+        what = "at the sensors"
+        if lines is None:
+            assert response is not None
+            what = "gear-centre acceleration (no housing transfer)"
+            lines = {}
+            for ch in self.stream.channel_names:
+                ch_dof = channel_dof(ch)
+                if ch_dof is not None:
+                    row = response.acceleration[DOF_NAMES.index(ch_dof)]
+                    lines[ch] = model_line_amplitudes(response, row, n_harmonics)
+        f_m = response.mesh_frequency_hz if response is not None else self.mesh_frequency_hz
+        texts = []
+        for ch, entry in lines.items():
+            freqs = np.asarray(entry[0], dtype=np.float64)
+            amp = np.asarray(entry[1], dtype=np.float64)
+            if ch not in self.stream.channel_names or freqs.size == 0:
+                continue
+            labels = list(entry[2]) if len(entry) > 2 else [_line_label(f, f_m) for f in freqs]
+            self.rec.log(
+                paths.model_spectrum(model, ch),
+                rr.BarChart(amp, abscissa=freqs, widths=[0.5 * self.line_width_hz], color=color[0]),
+                static=True,
+            )
+            texts += [
+                f"model {model} {ch} {lab} {float(f):.2f} Hz {float(a):.4g} m/s^2"
+                for lab, f, a in zip(labels, freqs, amp, strict=True)
+            ]
+        flags = ""
+        if response is not None:
+            flags = (" CONTACT LOSS" if response.contact_loss else "") + (
+                " UNSTABLE" if response.unstable else ""
+            )
+        head = f"model {model}: mesh {f_m:.2f} Hz, predicted lines {what}{flags}"
+        self._detection_text([head, *texts])
+
+    def _log_model_traces(
+        self, response: Response, model: str, color: list[tuple[int, int, int]]
+    ) -> None:
         t = (self.stream.start_time_ns + np.rint(response.t_s * 1e9).astype(np.int64)).astype(
             "datetime64[ns]"
         )
@@ -590,43 +643,6 @@ class BenchLogger:
         )
         self.rec.send_columns(
             p, indexes=idx, columns=rr.Scalars.columns(scalars=response.mesh_force_n)
-        )
-        lines = predicted_lines
-        what = "at the sensors"
-        if lines is None:
-            what = "gear-centre acceleration (no housing transfer)"
-            lines = {}
-            for ch in self.stream.channel_names:
-                ch_dof = channel_dof(ch)
-                if ch_dof is not None:
-                    row = response.acceleration[DOF_NAMES.index(ch_dof)]
-                    lines[ch] = model_line_amplitudes(response, row, n_harmonics)
-        for ch, (freqs, amp) in lines.items():
-            if ch not in self.stream.channel_names or len(freqs) == 0:
-                continue
-            self.rec.log(
-                paths.model_spectrum(model, ch),
-                rr.BarChart(
-                    np.asarray(amp, dtype=np.float64),
-                    abscissa=np.asarray(freqs, dtype=np.float64),
-                    widths=[0.5 * self.line_width_hz],
-                    color=color[0],
-                ),
-                static=True,
-            )
-        flags = (" CONTACT LOSS" if response.contact_loss else "") + (
-            " UNSTABLE" if response.unstable else ""
-        )
-        self._detection_text(
-            [
-                f"model {model}: mesh {response.mesh_frequency_hz:.2f} Hz, predicted lines {what}"
-                + flags
-            ]
-            + [
-                f"model {model} {ch} h{k + 1} {float(f):.2f} Hz {float(a):.4g} m/s^2"
-                for ch, (fr, am) in lines.items()
-                for k, (f, a) in enumerate(zip(fr, am, strict=True))
-            ]
         )
 
     # --- events ------------------------------------------------------------------------------

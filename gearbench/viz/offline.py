@@ -137,8 +137,8 @@ def log_source(
     analysis: Any | None = None,
     compute_analysis: bool = False,
     analysis_settings: Any | None = None,
-    models: Sequence[Response] = (),
-    model_lines: Mapping[str, Mapping[str, tuple[Any, Any]]] | None = None,
+    models: Sequence[Response | None] = (),
+    model_lines: Mapping[str, Mapping[str, tuple[Any, ...]]] | None = None,
     events: Sequence[Any] = (),
     settings: ViewSettings | None = None,
 ) -> tuple[BenchLogger, Any | None]:
@@ -159,9 +159,10 @@ def log_source(
     analysis_settings : AnalysisSettings or None
         Passed to ``analyze``.
     models : sequence of Response
-        Model responses to overlay (``/model/<model>/...``).
+        Model responses to overlay (``/model/<model>/...``); ``None`` entries are skipped.
     model_lines : mapping or None
-        ``{model: {channel: (freqs_hz, amplitudes)}}`` predicted at the sensors.
+        ``{model: {channel: (freqs_hz, amplitudes[, labels])}}`` predicted at the sensors;
+        models without a response get their lines only.
     events : sequence
         Extra events (objects or dicts with ``time_ns``, ``kind``, ``message``).
     settings : ViewSettings or None
@@ -199,9 +200,16 @@ def log_source(
         logger.log_analysis(result)
     else:
         logger.log_nominal_markers()
+    named = set()
     for resp in models:
+        if resp is None:
+            continue
+        named.add(resp.model)
         lines = (model_lines or {}).get(resp.model)
         logger.log_model(resp, predicted_lines=lines)
+    for model, lines in (model_lines or {}).items():
+        if model not in named:  # a prediction without a time response: its lines only
+            logger.log_model(None, name=model, predicted_lines=lines)
     logger.flush_events()
     return logger, result
 
@@ -212,8 +220,8 @@ def log_recording(
     save: Path | None = None,
     analysis: Any | None = None,
     compute_analysis: bool = False,
-    models: Sequence[Response] = (),
-    model_lines: Mapping[str, Mapping[str, tuple[Any, Any]]] | None = None,
+    models: Sequence[Response | None] = (),
+    model_lines: Mapping[str, Mapping[str, tuple[Any, ...]]] | None = None,
     connect: str | None = None,
     viewer: WebViewer | None = None,
     spawn: bool = False,
@@ -287,7 +295,9 @@ def log_recording(
         decimation=logger.factor,
         trace_points=logger.points_logged,
         analysis=result is not None,
-        models=tuple(r.model for r in models),
+        models=tuple(
+            dict.fromkeys([*(r.model for r in models if r is not None), *(model_lines or {})])
+        ),
         elapsed_s=time.perf_counter() - t0,
         web_url=None if viewer is None else viewer.web_url,
         grpc_url=None if viewer is None else viewer.grpc_url,
