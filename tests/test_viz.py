@@ -472,6 +472,10 @@ def test_view_cli_errors(
     assert exc.value.code == 2
     assert cli_main(["view", str(recording), "--connect", "http://x", "--model", "none"]) == 2
     assert "rerun+http" in capsys.readouterr().err
+    assert cli_main(["view", str(recording), "--save", "x.rrd", "--max-points", "1"]) == 2
+    assert "--max-points must be an integer >= 2, got 1" in capsys.readouterr().err
+    assert cli_main(["view", str(recording), "--save", "x.rrd", "--serve-seconds", "3"]) == 2
+    assert "--serve-seconds needs --serve" in capsys.readouterr().err
 
 
 def test_view_of_a_truncated_recording_says_so(

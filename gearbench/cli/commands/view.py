@@ -65,6 +65,10 @@ def run(args: argparse.Namespace) -> int:
         raise FileNotFoundError(2, "No such file or directory", str(rec_path))
     if args.serve_seconds is not None and not args.serve:
         raise UsageError("--serve-seconds needs --serve")
+    if args.serve_seconds is not None and not args.serve_seconds > 0:
+        raise UsageError(f"--serve-seconds must be > 0, got {args.serve_seconds}")
+    if args.max_points is not None and args.max_points < 2:
+        raise UsageError(f"--max-points must be an integer >= 2, got {args.max_points}")
     spawn = False
     if not (args.save or args.serve or args.connect):
         if not has_display():
