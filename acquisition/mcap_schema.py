@@ -144,6 +144,10 @@ def message_class(full_name: str) -> type[Message]:
 def _varint(value: int) -> bytes:
     if value < 0x80:
         return _SMALL_VARINTS[value]
+    if value < 0x4000:
+        return bytes(((value & 0x7F) | 0x80, value >> 7))
+    if value < 0x200000:
+        return bytes(((value & 0x7F) | 0x80, ((value >> 7) & 0x7F) | 0x80, value >> 14))
     out = bytearray()
     while value > 0x7F:
         out.append((value & 0x7F) | 0x80)
@@ -156,6 +160,16 @@ _SMALL_VARINTS = tuple(bytes((i,)) for i in range(0x80))
 
 
 def _read_varint(buf: bytes | memoryview, pos: int) -> tuple[int, int]:
+    if pos + 3 <= len(buf):  # fast paths: 1..3 bytes (values < 2^21)
+        b0 = buf[pos]
+        if b0 < 0x80:
+            return b0, pos + 1
+        b1 = buf[pos + 1]
+        if b1 < 0x80:
+            return (b0 & 0x7F) | (b1 << 7), pos + 2
+        b2 = buf[pos + 2]
+        if b2 < 0x80:
+            return (b0 & 0x7F) | ((b1 & 0x7F) << 7) | (b2 << 14), pos + 3
     result = 0
     shift = 0
     while True:
@@ -263,14 +277,41 @@ def _int(fields: dict[int, int | float | memoryview], number: int) -> int:
     return value
 
 
+_KNOWN_TAILS: dict[bytes, tuple[int, int, float]] = {}  # see decode_sample_block
+
+
 def decode_sample_block(buf: bytes | memoryview) -> DecodedBlock:
     """Parse a ``SampleBlock``; raise :class:`RecordingFormatError` if it is inconsistent.
 
-    The replay hot path: one loop over the fields with one-byte keys and values inlined (the
-    generic :func:`_parse` costs twice as much). A known field with an unexpected wire type is
-    skipped like an unknown field.
+    Fast path: after the optional fields 1 and 2, the bytes of fields 3..5 and the key and
+    length of field 6 are the same in every block of a stream (:func:`_sample_block_tail`).
+    When they equal a tail seen before and the samples run exactly to the end of the message,
+    that is a complete parse. Anything else takes :func:`_decode_sample_block_fields`.
     """
     view = memoryview(buf)
+    end = len(view)
+    pos = 0
+    first = seq = 0
+    if end and view[0] == 0x08:
+        first, pos = _read_varint(view, 1)
+    if pos < end and view[pos] == 0x10:
+        seq, pos = _read_varint(view, pos + 1)
+    for tail, (n_ch, n_s, fs_hz) in _KNOWN_TAILS.items():
+        stop = pos + len(tail)
+        if end - stop == 4 * n_ch * n_s and view[pos:stop] == tail:
+            data = np.frombuffer(view[stop:], dtype="<f4").reshape(n_ch, n_s)
+            return DecodedBlock(first, seq, fs_hz, data)
+    block = _decode_sample_block_fields(view)
+    n_ch, n_s = block.data.shape
+    if len(_KNOWN_TAILS) < 16:
+        _KNOWN_TAILS[_sample_block_tail(n_ch, n_s, block.fs_hz)] = (n_ch, n_s, block.fs_hz)
+    return block
+
+
+def _decode_sample_block_fields(view: memoryview) -> DecodedBlock:
+    """The general parse: any field order, unknown fields skipped (a known field with an
+    unexpected wire type is skipped like an unknown field); one-byte keys and values inlined.
+    """
     end = len(view)
     pos = 0
     ints = [0, 0, 0, 0, 0]  # fields 1..4 (index 0 unused)
@@ -321,28 +362,28 @@ def decode_sample_block(buf: bytes | memoryview) -> DecodedBlock:
 
 
 class BlockSummaryEncoder:
-    """Wire bytes of ``BlockSummary`` messages of one stream (the constant parts cached)."""
+    """Wire bytes of ``BlockSummary`` messages of one stream (the constant parts cached).
+
+    ``stats`` is the (2, n_channels) float32 array of RMS (row 0) and peak (row 1).
+    """
 
     def __init__(self, n_channels: int, speed_rpm: float, load_torque_nm: float) -> None:
-        self._head = _packed_float_header(3, 4 * n_channels)
-        self._mid = _packed_float_header(4, 4 * n_channels)
+        self._n = 4 * n_channels
+        self._head = _packed_float_header(3, self._n)
+        self._mid = _packed_float_header(4, self._n)
         self._tail = _double_field(5, speed_rpm) + _double_field(6, load_torque_nm)
 
-    def __call__(
-        self,
-        first_sample: int,
-        sequence: int,
-        rms: NDArray[np.float32],
-        peak: NDArray[np.float32],
-    ) -> bytes:
+    def __call__(self, first_sample: int, sequence: int, stats: NDArray[np.float32]) -> bytes:
+        raw = np.ascontiguousarray(stats, dtype="<f4").tobytes()
+        n = self._n
         return b"".join(
             (
                 _uint_field(1, first_sample),
                 _uint_field(2, sequence),
                 self._head,
-                np.ascontiguousarray(rms, dtype="<f4").tobytes(),
+                raw[:n],
                 self._mid,
-                np.ascontiguousarray(peak, dtype="<f4").tobytes(),
+                raw[n:],
                 self._tail,
             )
         )

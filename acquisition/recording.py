@@ -35,6 +35,8 @@ from typing import IO, Any
 import numpy as np
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
+from numba import njit
+from numpy.typing import NDArray
 
 from acquisition import mcap_schema as ms
 from acquisition.contracts import Block, RunMetadata, StreamDescription
@@ -146,6 +148,26 @@ class RecordedEvent:
     time_ns: int
 
 
+@njit(cache=True, fastmath=True)
+def block_rms_peak(data: NDArray[np.float32], out: NDArray[np.float32]) -> None:
+    """RMS (row 0) and peak |a| (row 1) of each channel of a block into ``out`` (2, n_ch).
+
+    One compiled pass per statistic with float64 accumulation: numpy needs five calls whose
+    overhead exceeds the work at 4 x 1024 samples (about 25 us against 2 us per block).
+    """
+    n_ch, n = data.shape
+    for c in range(n_ch):
+        acc = 0.0
+        for i in range(n):
+            x = np.float64(data[c, i])
+            acc += x * x
+        top = np.float32(0.0)
+        for i in range(n):
+            top = max(top, abs(data[c, i]))
+        out[0, c] = np.sqrt(acc / n)
+        out[1, c] = top
+
+
 def _utc_iso(ns: int) -> str:
     return dt.datetime.fromtimestamp(ns / 1e9, tz=dt.UTC).isoformat(timespec="milliseconds")
 
@@ -203,7 +225,7 @@ class Recorder:
         self._flush_wall_s = flush_interval_s
         self._chunk_size = chunk_size
         self._continuity = Continuity()
-        self._pending: list[tuple[Block, int]] = []  # blocks whose summary is not written yet
+        self._stats = np.empty((2, stream.n_channels), dtype=np.float32)  # RMS, peak
         self._summary_encoder = ms.BlockSummaryEncoder(
             stream.n_channels,
             metadata.operating_point.speed_rpm,
@@ -300,25 +322,29 @@ class Recorder:
         try:
             fn(*args)
         except OSError as exc:
-            self._failed = exc
-            self._closed = True
-            with contextlib.suppress(OSError):
-                self._file.close()
-            if self._flushed_blocks:
-                secs = self._flushed_samples / self.stream.fs_hz
-                kept = (
-                    f"the {self._flushed_blocks} blocks ({secs:.3g} s) written before are "
-                    f"readable: 'gearbench recover {self.path} OUT.mcap'"
-                )
-            else:
-                kept = "no block had been written"
-            raise RecordingIOError(
-                f"writing {self.path} failed: {exc.strerror or exc}; {kept}"
-            ) from None
+            self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        """Close the file as it is and raise RecordingIOError saying what stays readable."""
+        self._failed = exc
+        self._closed = True
+        with contextlib.suppress(OSError):
+            self._file.close()
+        if self._flushed_blocks:
+            secs = self._flushed_samples / self.stream.fs_hz
+            kept = (
+                f"the {self._flushed_blocks} blocks ({secs:.3g} s) written before are "
+                f"readable: 'gearbench recover {self.path} OUT.mcap'"
+            )
+        else:
+            kept = "no block had been written"
+        raise RecordingIOError(
+            f"writing {self.path} failed: {exc.strerror or exc}; {kept}"
+        ) from None
 
     def write(self, block: Block) -> None:
         """Append ``block`` (and its summary message)."""
-        if block.n_channels != self.stream.n_channels:
+        if block.data.shape[0] != self.stream.n_channels:
             raise ConfigurationError(
                 f"block has {block.n_channels} channels, the stream describes "
                 f"{self.stream.n_channels}"
@@ -329,13 +355,25 @@ class Recorder:
                 f"block {block.sequence} starts at {block.start_time_ns} ns, but its "
                 f"first_sample {block.first_sample} is at {log_time} ns in this stream"
             )
-        self._guard(self._write, block, log_time)
+        if self._failed is not None or self._closed:
+            self._guard(self._write, block, log_time)  # raises the right error
+        try:
+            self._write(block, log_time)
+        except OSError as exc:
+            self._fail(exc)
 
     def _write(self, block: Block, log_time: int) -> None:
         if self._n_blocks == 0:
             self._first_sample = block.first_sample
             self._continuity = Continuity(block.first_sample, block.sequence)
-        verdict = self._continuity.check(block.first_sample, block.sequence, block.n_samples)
+        cont = self._continuity
+        n = block.data.shape[1]
+        if block.first_sample == cont.expected_sample and block.sequence == cont.expected_sequence:
+            verdict = "ok"  # the common case, without the call
+            cont.expected_sample += n
+            cont.expected_sequence += 1
+        else:
+            verdict = cont.check(block.first_sample, block.sequence, n)
         if verdict == "gap":
             gap = self._continuity.gaps[-1]
             self._event("gap", gap.describe(self.stream.fs_hz), log_time)
@@ -354,11 +392,19 @@ class Recorder:
             sequence=seq & 0xFFFFFFFF,
             data=ms.encode_sample_block(block.first_sample, seq, block.data, self.stream.fs_hz),
         )
-        self._pending.append((block, log_time))
+        stats = self._stats
+        block_rms_peak(block.data, stats)
+        self._writer.add_message(
+            self._ch_summary,
+            log_time=log_time,
+            publish_time=log_time,
+            sequence=seq & 0xFFFFFFFF,
+            data=self._summary_encoder(block.first_sample, seq, stats),
+        )
         self._n_blocks += 1
         if verdict != "out_of_order":  # a replay skips it
-            self._n_samples += block.n_samples
-        self._unflushed_samples += block.n_samples
+            self._n_samples += n
+        self._unflushed_samples += n
         now = time.monotonic()
         if (
             self._unflushed_samples >= self._flush_samples
@@ -366,43 +412,7 @@ class Recorder:
         ):
             self._flush(now)
 
-    def _write_summaries(self) -> None:
-        """The summary messages of the blocks since the last flush, computed in one go.
-
-        RMS and peak per channel and block in a few numpy calls over all pending blocks
-        (numpy's per-call overhead dominates at 4 x 1024 samples; per block it cost 3x more).
-        """
-        pending = self._pending
-        if not pending:
-            return
-        n = pending[0][0].n_samples
-        if all(b.n_samples == n for b, _ in pending):
-            cat = (
-                pending[0][0].data[:, None, :]
-                if len(pending) == 1
-                else np.stack([b.data for b, _ in pending], axis=1)
-            )  # (n_channels, n_blocks, n)
-            c64 = cat.astype(np.float64)  # squares of large float32 values overflow float32
-            rms = np.sqrt(np.einsum("ijk,ijk->ji", c64, c64) / n).astype(np.float32)
-            peak = np.abs(cat).max(axis=2).T
-        else:
-            rms = np.array(
-                [np.sqrt(np.mean(np.square(b.data, dtype=np.float64), axis=1)) for b, _ in pending]
-            ).astype(np.float32)
-            peak = np.array([np.abs(b.data).max(axis=1) for b, _ in pending])
-        enc = self._summary_encoder
-        for (block, log_time), r, p in zip(pending, rms, peak, strict=True):
-            self._writer.add_message(
-                self._ch_summary,
-                log_time=log_time,
-                publish_time=log_time,
-                sequence=block.sequence & 0xFFFFFFFF,
-                data=enc(block.first_sample, block.sequence, r, p),
-            )
-        pending.clear()
-
     def _flush(self, now: float) -> None:
-        self._write_summaries()
         self._writer.flush()
         self._unflushed_samples = 0
         self._last_flush = now
@@ -462,7 +472,6 @@ class Recorder:
         self._guard(self._finish, stop_reason)
 
     def _finish(self, stop_reason: str) -> None:
-        self._write_summaries()
         now = time.time_ns()
         self._writer.add_metadata(
             ms.META_END,

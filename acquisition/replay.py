@@ -27,12 +27,13 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any
+from typing import IO, Any, NamedTuple
 
 import numpy as np
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -302,21 +303,55 @@ _ZSTD = zstandard.ZstdDecompressor()
 
 def decompress_chunk(chunk: Chunk) -> bytes:
     """The uncompressed records of ``chunk``, CRC-checked (raises on damage)."""
-    if chunk.compression == "zstd":
-        raw = _ZSTD.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
-    elif chunk.compression == "lz4":
+    return _decompress(
+        chunk.compression, chunk.data, chunk.uncompressed_size, chunk.uncompressed_crc
+    )
+
+
+def _decompress(compression: str, data: bytes | memoryview, size: int, crc: int) -> bytes:
+    if compression == "zstd":
+        raw = _ZSTD.decompress(data, max_output_size=size)
+    elif compression == "lz4":
         import lz4.frame
 
-        raw = lz4.frame.decompress(chunk.data)
-    elif chunk.compression == "":
-        raw = chunk.data
+        raw = lz4.frame.decompress(data)
+    elif compression == "":
+        raw = bytes(data)
     else:
-        raise McapError(f"unsupported chunk compression {chunk.compression!r}")
-    if len(raw) != chunk.uncompressed_size:
-        raise McapError(f"chunk holds {len(raw)} bytes, its header says {chunk.uncompressed_size}")
-    if chunk.uncompressed_crc != 0 and zlib.crc32(raw) != chunk.uncompressed_crc:
+        raise McapError(f"unsupported chunk compression {compression!r}")
+    if len(raw) != size:
+        raise McapError(f"chunk holds {len(raw)} bytes, its header says {size}")
+    if crc != 0 and zlib.crc32(raw) != crc:
         raise McapError("chunk CRC mismatch")
     return raw
+
+
+# opcode, record length, message start/end time, uncompressed size, CRC, compression length
+_CHUNK_HEAD = struct.Struct("<BQQQQII")
+_U64 = struct.Struct("<Q")
+
+
+def _read_chunk_at(f: IO[bytes], offset: int, length: int) -> bytes:
+    """The uncompressed records of the chunk record at ``offset`` (one read; CRC-checked).
+
+    Same fields as ``mcap.records.Chunk.read``, parsed from one buffer: the library's
+    field-by-field reads cost ~25 small reads per chunk on the replay hot path.
+    """
+    f.seek(offset)
+    buf = f.read(length)
+    if len(buf) != length or length < _CHUNK_HEAD.size + 8:
+        raise McapError(f"chunk record of {length} bytes runs past the end of the file")
+    opcode, _, _, _, size, crc, clen = _CHUNK_HEAD.unpack_from(buf)
+    if opcode != Opcode.CHUNK:
+        raise McapError(f"expected a chunk record, found opcode {opcode}")
+    pos = _CHUNK_HEAD.size
+    compression = buf[pos : pos + clen].decode()
+    pos += clen
+    (n,) = _U64.unpack_from(buf, pos)
+    pos += 8
+    if pos + n > length:
+        raise McapError(f"chunk data of {n} bytes runs past its record")
+    return _decompress(compression, memoryview(buf)[pos : pos + n], size, crc)
 
 
 def iter_chunk_records(raw: bytes) -> Iterator[tuple[int, int, int]]:
@@ -359,6 +394,9 @@ def _chunk_messages(
             channels[ch.id] = ch
 
 
+Batch = list[tuple[int, int, memoryview]]  # (channel id, log time, payload) of one chunk
+
+
 def iter_messages(
     rec: RecordingFile,
     ids: set[int],
@@ -375,6 +413,19 @@ def iter_messages(
     from the start; ``stats`` receives how far (a torn end stops the scan quietly, damage
     before the end raises :class:`RecordingFormatError`).
     """
+    for batch in iter_message_batches(rec, ids, start_ns=start_ns, end_ns=end_ns, stats=stats):
+        yield from batch
+
+
+def iter_message_batches(
+    rec: RecordingFile,
+    ids: set[int],
+    *,
+    start_ns: int | None = None,
+    end_ns: int | None = None,
+    stats: ScanStats | None = None,
+) -> Iterator[Batch]:
+    """:func:`iter_messages`, one list per chunk (the replay hot path)."""
     with open_binary(rec.path) as f:
         if rec.summary is not None:
             yield from _iter_indexed(rec, f, ids, start_ns, end_ns)
@@ -384,7 +435,7 @@ def iter_messages(
 
 def _iter_indexed(
     rec: RecordingFile, f: IO[bytes], ids: set[int], start_ns: int | None, end_ns: int | None
-) -> Iterator[tuple[int, int, memoryview]]:
+) -> Iterator[Batch]:
     assert rec.summary is not None
     chunks = [
         ci
@@ -400,10 +451,8 @@ def _iter_indexed(
         if end_ns is not None and ci.message_start_time >= end_ns:
             break
         try:
-            f.seek(ci.chunk_start_offset + 9)
-            chunk = Chunk.read(ReadDataStream(f))
-            raw = decompress_chunk(chunk)
-            messages = list(_chunk_messages(raw, ids, None))
+            raw = _read_chunk_at(f, ci.chunk_start_offset, ci.chunk_length)
+            batch = list(_chunk_messages(raw, ids, None))
         except DAMAGE_ERRORS as exc:
             raise _damaged(
                 rec.path,
@@ -411,12 +460,12 @@ def _iter_indexed(
                 f"the readable chunks",
                 exc,
             ) from None
-        yield from messages
+        yield batch
 
 
 def _iter_streamed(
     rec: RecordingFile, f: IO[bytes], ids: set[int], stats: ScanStats
-) -> Iterator[tuple[int, int, memoryview]]:
+) -> Iterator[Batch]:
     f.seek(0)
     stats.bytes_total = rec.size_bytes
     channels = dict(rec.channels)
@@ -435,11 +484,11 @@ def _iter_streamed(
         if isinstance(item, Chunk):
             try:
                 raw = decompress_chunk(item)
-                messages = list(_chunk_messages(raw, ids, channels))
+                batch = list(_chunk_messages(raw, ids, channels))
             except DAMAGE_ERRORS as exc:
                 if f.tell() >= rec.size_bytes:  # the last chunk was being written
                     stats.torn = True
-                    stats.reason = f"incomplete last chunk ({exc})"
+                    stats.reason = f"incomplete last chunk ({short_error(exc)})"
                     return
                 raise _damaged(
                     rec.path,
@@ -448,18 +497,17 @@ def _iter_streamed(
                     exc,
                 ) from None
             stats.bytes_read = f.tell()
-            yield from messages
+            yield batch
         else:
             stats.bytes_read = f.tell()
             if isinstance(item, Message) and item.channel_id in ids:
-                yield item.channel_id, item.log_time, memoryview(item.data)
+                yield [(item.channel_id, item.log_time, memoryview(item.data))]
 
 
 # --- blocks ------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
-class RawBlock:
+class RawBlock(NamedTuple):
     """A recorded block as stored: its own first sample, sequence and samples."""
 
     first_sample: int
@@ -483,21 +531,23 @@ def iter_raw_blocks(
     clock = SampleClock(stream)
     n_ch = stream.n_channels
     fs = stream.fs_hz
-    for _, log_time, payload in iter_messages(
+    decode = ms.decode_sample_block
+    for batch in iter_message_batches(
         rec, {rec.samples_channel}, start_ns=start_ns, end_ns=end_ns, stats=stats
     ):
-        blk = ms.decode_sample_block(payload)
-        if blk.data.shape[0] != n_ch or blk.fs_hz != fs:
-            raise RecordingFormatError(
-                f"{rec.path}: block {blk.sequence} has {blk.data.shape[0]} channels at "
-                f"{blk.fs_hz} Hz, the stream describes {n_ch} at {fs} Hz"
-            )
-        if log_time != clock(blk.first_sample):
-            raise RecordingFormatError(
-                f"{rec.path}: block {blk.sequence} is logged at {log_time} ns, but its first "
-                f"sample {blk.first_sample} is at {clock(blk.first_sample)} ns"
-            )
-        yield RawBlock(blk.first_sample, blk.sequence, blk.data)
+        for _, log_time, payload in batch:
+            first, seq, fs_hz, data = decode(payload)
+            if data.shape[0] != n_ch or fs_hz != fs:
+                raise RecordingFormatError(
+                    f"{rec.path}: block {seq} has {data.shape[0]} channels at {fs_hz} Hz, "
+                    f"the stream describes {n_ch} at {fs} Hz"
+                )
+            if log_time != clock(first):
+                raise RecordingFormatError(
+                    f"{rec.path}: block {seq} is logged at {log_time} ns, but its first "
+                    f"sample {first} is at {clock(first)} ns"
+                )
+            yield RawBlock(first, seq, data)
 
 
 def read_events(rec: RecordingFile, stats: ScanStats | None = None) -> tuple[RecordedEvent, ...]:
