@@ -25,6 +25,12 @@ EXECUTORS: tuple[str, ...] = ("local", "dask")
 CONNECT_TIMEOUT_S = 10.0  # to reach an existing scheduler
 WORKER_WAIT_S = 30.0  # for an existing scheduler to have at least one worker
 
+# Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536; setting that turns off
+# glibc's dynamic mmap threshold, so every array above 128 KiB is mmap'ed and unmapped again
+# and its pages fault in anew: a one-minute recording's analysis took 1.3x the CPU and 2x the
+# wall time of the same analysis in-process. Arrays below 64 MiB from the heap restore it.
+WORKER_PRE_SPAWN_ENV: dict[str, int] = {"MALLOC_MMAP_THRESHOLD_": 64 * 2**20}
+
 J = TypeVar("J")
 
 
@@ -166,20 +172,24 @@ def open_pool(spec: ExecutorSpec | None = None) -> Iterator[Pool]:
             yield Pool(ex, "local", 1, 1)
         return
 
+    import dask
     from distributed import Client, LocalCluster
 
     if spec.scheduler is None:
         n = spec.workers or os.cpu_count() or 1
-        with (
-            LocalCluster(
+        # The nanny reads this when it is made and sets it before each worker process starts
+        # (also on a restart): see WORKER_PRE_SPAWN_ENV.
+        with dask.config.set(
+            {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in WORKER_PRE_SPAWN_ENV.items()}
+        ):
+            cluster = LocalCluster(
                 n_workers=n,
                 threads_per_worker=spec.threads_per_worker,
                 processes=True,
                 dashboard_address=None,
                 silence_logs=logging.ERROR,
-            ) as cluster,
-            Client(cluster) as client,
-        ):
+            )
+        with cluster, Client(cluster) as client:
             yield _pool(client, f"dask LocalCluster ({n} workers)")
         return
 
