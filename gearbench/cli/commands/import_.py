@@ -6,7 +6,6 @@ The module is ``import_`` because ``import`` is a Python keyword; the command is
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 from pathlib import Path
 
 from gearbench.cli.output import add_json_flag, print_json
@@ -109,27 +108,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_json_flag(parser)
 
 
-def _start_ns(text: str | None) -> int | None:
-    from gearbench.errors import UsageError
-
-    if text is None:
-        return None
-    try:
-        t = dt.datetime.fromisoformat(text.replace("Z", "+00:00"))
-    except ValueError:
-        raise UsageError(
-            f"--start-time must be ISO 8601 (2024-05-01T12:00:00Z), got {text!r}"
-        ) from None
-    if t.tzinfo is None:
-        raise UsageError(f"--start-time needs a time zone (e.g. Z or +02:00), got {text!r}")
-    delta = t - dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
-    return (delta.days * 86400 + delta.seconds) * 10**9 + delta.microseconds * 1000
-
-
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from acquisition.importers import import_file
+    from gearbench.cli.commands.record import parse_start_time
     from models.geometry import GearPair
 
     pair = None
@@ -158,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
         gear_pair=pair,
         fault=args.fault,
         note=args.note,
-        start_time_ns=_start_ns(args.start_time),
+        start_time_ns=parse_start_time(args.start_time),
         group=args.group,
         time_column=args.time_column,
         block_size=args.block_size,

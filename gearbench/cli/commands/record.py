@@ -72,6 +72,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--note", default=None, help="operator note stored with the run")
     parser.add_argument(
+        "--start-time",
+        default=None,
+        metavar="ISO",
+        help="absolute time of the first sample, ISO 8601 with zone (default: now)",
+    )
+    parser.add_argument(
         "-o",
         "--output",
         type=Path,
@@ -84,6 +90,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--view", action="store_true", help="show the run live in Rerun while recording"
     )
     add_json_flag(parser)
+
+
+def parse_start_time(text: str | None) -> int | None:
+    """ns since 1970 of an ISO 8601 time with a zone (``2024-05-01T12:00:00.25Z``)."""
+    from gearbench.errors import UsageError
+
+    if text is None:
+        return None
+    try:
+        t = dt.datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        raise UsageError(
+            f"--start-time must be ISO 8601 (2024-05-01T12:00:00Z), got {text!r}"
+        ) from None
+    if t.tzinfo is None:
+        raise UsageError(f"--start-time needs a time zone (e.g. Z or +02:00), got {text!r}")
+    delta = t - dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
+    return (delta.days * 86400 + delta.seconds) * 10**9 + delta.microseconds * 1000
 
 
 def default_output(fault: str, rpm: float, now: dt.datetime | None = None) -> Path:
@@ -110,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
         **({} if args.runup is None else {"runup_start_rpm": args.runup}),
         seed=args.seed,
         strict_hardware_rates=args.strict_hardware_rates,
+        start_time_ns=parse_start_time(args.start_time),
     )
     source = SyntheticNI9234(config, block_size=args.block_size, realtime=args.realtime)
     out = args.output or default_output(args.fault, args.rpm)
