@@ -89,7 +89,7 @@ def main(quick: bool) -> int:
     print(
         f"analysed {total_s:g} s x 4 channels; speed {speed:.4f} rpm (truth 800); "
         f"runs {', '.join(f'{t:.2f}' for t in times)} s wall, "
-        f"{', '.join(f'{t:.2f}' for t in cpu)} s CPU (integration on a 2nd thread)"
+        f"{', '.join(f'{t:.2f}' for t in cpu)} s CPU (integration on 2 worker threads)"
     )
 
     # Baseline: the same samples in memory, scipy.signal.welch per channel.

@@ -397,6 +397,20 @@ class _Analyzer:
         self.acc_m = MomentAccumulator(self.nch)
         self.vel_m = MomentAccumulator(self.nch)
         self.disp_m = MomentAccumulator(self.nch)
+        # Integration runs on worker threads, channels split in two groups (2 cores).
+        half = (self.nch + 1) // 2
+        self._groups = [
+            (
+                sl,
+                TimeIntegrator(
+                    sl.stop - sl.start, fs, highpass_hz=s.highpass_hz, order=s.highpass_order
+                ),
+                MomentAccumulator(sl.stop - sl.start),
+                MomentAccumulator(sl.stop - sl.start),
+            )
+            for sl in (slice(0, half), slice(half, self.nch))
+            if sl.stop > sl.start
+        ]
         self.n = 0
         self.clipped = np.zeros(self.nch, dtype=np.int64)
         self.tsa_target = round(s.tsa_s * fs)
@@ -405,7 +419,9 @@ class _Analyzer:
         self.warnings: list[str] = []
         self._pending: list[NDArray[np.floating]] = []
         self._pending_len = 0
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gearbench-integrate")
+        self._pool = ThreadPoolExecutor(
+            max_workers=len(self._groups), thread_name_prefix="gearbench-integrate"
+        )
 
     def close(self) -> None:
         self._pool.shutdown(wait=True)
@@ -438,12 +454,23 @@ class _Analyzer:
         self._pending, self._pending_len = [], 0
         self._process(x)
 
-    def _integrate(self, x: NDArray[np.floating], n0: int) -> None:
-        v, d = self.integ.process(x)
+    def _integrate(self, group: int, x: NDArray[np.floating], n0: int) -> None:
+        sl, integ, vel_m, disp_m = self._groups[group]
+        v, d = integ.process(x[sl])
         skip = max(0, self.settle - n0)
         if skip < x.shape[1]:
-            self.vel_m.update(v[:, skip:], higher=False)
-            self.disp_m.update(d[:, skip:], higher=False)
+            vel_m.update(v[:, skip:], higher=False)
+            disp_m.update(d[:, skip:], higher=False)
+
+    def _merge_integration(self) -> None:
+        """Gather the groups' velocity/displacement moments into per-channel accumulators."""
+        for name in ("vel_m", "disp_m"):
+            parts = [g[2] if name == "vel_m" else g[3] for g in self._groups]
+            acc = MomentAccumulator(self.nch)
+            acc.n = parts[0].n
+            for field_name in ("mean", "m2", "m3", "m4", "min", "max"):
+                setattr(acc, field_name, np.concatenate([getattr(q, field_name) for q in parts]))
+            setattr(self, name, acc)
 
     def _process(self, x: NDArray[np.floating]) -> None:
         nb = x.shape[1]
@@ -455,8 +482,8 @@ class _Analyzer:
                 f"channel {self.names[ch]} has a NaN or infinite sample at index "
                 f"{self.n + int(i)} ({(self.n + int(i)) / self.fs:.6g} s): refusing to analyse"
             )
-        # Integration runs beside the spectra (numpy/scipy release the GIL): up to 2 cores.
-        job = self._pool.submit(self._integrate, x, self.n)
+        # Integration runs beside the spectra (numpy/scipy release the GIL): 2 worker threads.
+        jobs = [self._pool.submit(self._integrate, g, x, self.n) for g in range(len(self._groups))]
         try:
             self.acc_m.update(x, extremes=(lo, hi))
             self._clip_check(x, lo, hi)
@@ -466,7 +493,8 @@ class _Analyzer:
                 self.tsa_parts.append(np.array(x[:, :take], dtype=np.float64))
                 self.tsa_len += take
         finally:
-            job.result()
+            for job in jobs:
+                job.result()
         self.n += nb
 
     def _clip_check(
@@ -489,6 +517,7 @@ class _Analyzer:
     # -- the end ----------------------------------------------------------------------------
     def finish(self) -> AnalysisResult:
         self._flush()
+        self._merge_integration()
         s = self.s
         if self.n == 0:
             raise ProcessingError("no samples: the source delivered no blocks")
