@@ -6,8 +6,9 @@ hour must not need more than the 60 s run plus 600 MiB, i.e. memory does not gro
 length). Baseline, same run: per-sample ``rr.log(rr.Scalars)`` of the same samples
 (extrapolated from 20,000 samples), the way the views must not log.
 
-Each timed run is a fresh process (``python benchmarks/bench_viz.py --child REC OUT``), so the
-peak RSS is that run's own. Recordings are made first: 10 s of the synthetic NI-9234 (healthy,
+Each timed run is a fresh process (``python benchmarks/bench_viz.py --child REC OUT 1``), so the
+peak RSS is that run's own; library imports (rerun, ``processing.analysis`` with pandas: 1-2.5 s
+cold on a loaded machine) happen before the clock starts. Recordings are made first: 10 s of the synthetic NI-9234 (healthy,
 seed 0) repeated to length and written with ``acquisition.recording.Recorder``.
 
     .venv/bin/python benchmarks/bench_viz.py [--quick]      (--quick: 10 min instead of 1 h)
@@ -58,8 +59,9 @@ def child(rec: str, out: str, analysis: bool = True) -> int:
     """One timed run: log ``rec`` (with its analysis) to ``out``; print JSON (time, RSS)."""
     import resource
 
-    import rerun  # noqa: F401  (import cost is not part of the target)
+    import rerun  # noqa: F401  (library import cost is not part of the target)
 
+    import processing.analysis  # noqa: F401
     from gearbench.viz.offline import log_recording
 
     t0 = time.perf_counter()
