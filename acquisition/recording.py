@@ -33,6 +33,7 @@ from types import FrameType, TracebackType
 from typing import IO, Any
 
 import numpy as np
+import zstandard
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 from numba import njit
@@ -168,6 +169,32 @@ def block_rms_peak(data: NDArray[np.float32], out: NDArray[np.float32]) -> None:
         out[1, c] = top
 
 
+class _ReusedZstd:
+    """Stands in for the ``zstandard`` module inside ``mcap.writer``, which only calls
+    ``zstandard.compress(chunk)``: the same bytes, from one ``ZstdCompressor`` per thread
+    instead of a new one per chunk (zstandard's docs advise reusing a compressor in a loop; a
+    new context costs ~20 us of the ~100 us a 64 KiB chunk takes). Identical output is tested.
+    """
+
+    def __init__(self) -> None:
+        self._local = threading.local()
+
+    def compress(self, data: bytes, level: int = 3) -> bytes:
+        if level != 3:  # zstandard.compress's default, the only level mcap.writer uses
+            return bytes(zstandard.compress(data, level))
+        comp = getattr(self._local, "compressor", None)
+        if comp is None:
+            comp = self._local.compressor = zstandard.ZstdCompressor(level=3)
+        return bytes(comp.compress(data))
+
+
+def _reuse_zstd_in_mcap_writer() -> None:
+    import mcap.writer
+
+    if getattr(mcap.writer, "zstandard", None) is zstandard:
+        setattr(mcap.writer, "zstandard", _ReusedZstd())  # noqa: B010
+
+
 def _utc_iso(ns: int) -> str:
     return dt.datetime.fromtimestamp(ns / 1e9, tz=dt.UTC).isoformat(timespec="milliseconds")
 
@@ -221,6 +248,7 @@ class Recorder:
         self.stream = stream
         self.metadata = metadata
         self._clock = SampleClock(stream)
+        self._n_channels = stream.n_channels
         self._flush_samples = max(1, math.ceil(flush_interval_s * stream.fs_hz))
         self._flush_wall_s = flush_interval_s
         self._chunk_size = chunk_size
@@ -262,6 +290,7 @@ class Recorder:
 
     # --- writing ----------------------------------------------------------------------------
     def _start(self, attachments: Mapping[str, bytes]) -> None:
+        _reuse_zstd_in_mcap_writer()
         w = Writer(self._file, chunk_size=self._chunk_size, compression=CompressionType.ZSTD)
         self._writer = w
         version_ = software_version()
@@ -344,16 +373,17 @@ class Recorder:
 
     def write(self, block: Block) -> None:
         """Append ``block`` (and its summary message)."""
-        if block.data.shape[0] != self.stream.n_channels:
+        data = block.data
+        first = block.first_sample
+        if data.shape[0] != self._n_channels:
             raise ConfigurationError(
-                f"block has {block.n_channels} channels, the stream describes "
-                f"{self.stream.n_channels}"
+                f"block has {data.shape[0]} channels, the stream describes {self._n_channels}"
             )
-        log_time = self._clock(block.first_sample)
+        log_time = self._clock(first)
         if block.start_time_ns != log_time:
             raise ConfigurationError(
                 f"block {block.sequence} starts at {block.start_time_ns} ns, but its "
-                f"first_sample {block.first_sample} is at {log_time} ns in this stream"
+                f"first_sample {first} is at {log_time} ns in this stream"
             )
         if self._failed is not None or self._closed:
             self._guard(self._write, block, log_time)  # raises the right error
@@ -363,44 +393,39 @@ class Recorder:
             self._fail(exc)
 
     def _write(self, block: Block, log_time: int) -> None:
+        data, first, seq = block.data, block.first_sample, block.sequence
+        n = data.shape[1]
         if self._n_blocks == 0:
-            self._first_sample = block.first_sample
-            self._continuity = Continuity(block.first_sample, block.sequence)
+            self._first_sample = first
+            self._continuity = Continuity(first, seq)
         cont = self._continuity
-        n = block.data.shape[1]
-        if block.first_sample == cont.expected_sample and block.sequence == cont.expected_sequence:
+        if first == cont.expected_sample and seq == cont.expected_sequence:
             verdict = "ok"  # the common case, without the call
             cont.expected_sample += n
             cont.expected_sequence += 1
         else:
-            verdict = cont.check(block.first_sample, block.sequence, n)
-        if verdict == "gap":
-            gap = self._continuity.gaps[-1]
-            self._event("gap", gap.describe(self.stream.fs_hz), log_time)
-        elif verdict == "out_of_order":
-            self._event(
-                "out_of_order",
-                f"block {block.sequence} (first sample {block.first_sample}) arrived after "
-                f"sample {self._continuity.expected_sample}",
-                log_time,
-            )
-        seq = block.sequence
-        self._writer.add_message(
+            verdict = cont.check(first, seq, n)
+            if verdict == "gap":
+                self._event("gap", cont.gaps[-1].describe(self.stream.fs_hz), log_time)
+            elif verdict == "out_of_order":
+                self._event(
+                    "out_of_order",
+                    f"block {seq} (first sample {first}) arrived after sample "
+                    f"{cont.expected_sample}",
+                    log_time,
+                )
+        add = self._writer.add_message  # positional: (channel, log, data, publish, sequence)
+        mseq = seq & 0xFFFFFFFF
+        add(
             self._ch_samples,
-            log_time=log_time,
-            publish_time=log_time,
-            sequence=seq & 0xFFFFFFFF,
-            data=ms.encode_sample_block(block.first_sample, seq, block.data, self.stream.fs_hz),
+            log_time,
+            ms.encode_sample_block(first, seq, data, self.stream.fs_hz),
+            log_time,
+            mseq,
         )
         stats = self._stats
-        block_rms_peak(block.data, stats)
-        self._writer.add_message(
-            self._ch_summary,
-            log_time=log_time,
-            publish_time=log_time,
-            sequence=seq & 0xFFFFFFFF,
-            data=self._summary_encoder(block.first_sample, seq, stats),
-        )
+        block_rms_peak(data, stats)
+        add(self._ch_summary, log_time, self._summary_encoder(first, seq, stats), log_time, mseq)
         self._n_blocks += 1
         if verdict != "out_of_order":  # a replay skips it
             self._n_samples += n

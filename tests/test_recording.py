@@ -340,3 +340,16 @@ def test_disk_full_is_a_clear_error(data: np.ndarray) -> None:
         Recorder("/dev/full", STREAM, META, overwrite=True) as rec,
     ):
         rec.write(make_block(STREAM, data[:, :1024], 0, 0))
+
+
+def test_reused_zstd_context_gives_zstandard_compress_bytes(rng: np.random.Generator) -> None:
+    import zstandard
+
+    from acquisition.recording import _ReusedZstd
+
+    shim = _ReusedZstd()
+    for n in (0, 17, 65536, 300_000):
+        payload = rng.standard_normal(n // 4 + 1).astype(np.float32).tobytes()[:n]
+        assert shim.compress(payload) == zstandard.compress(payload)
+        assert shim.compress(payload, 1) == zstandard.compress(payload, 1)
+        assert zstandard.decompress(shim.compress(payload), max_output_size=n + 1) == payload
