@@ -526,3 +526,32 @@ def test_prediction_without_response_logs_labelled_lines(
     np.testing.assert_array_equal(a, amps)
     text = "\n".join(_texts(rrd, paths.DETECTIONS_LOG))
     assert "model contact gear_y h1+1p 746.67 Hz 0.125 m/s^2" in text
+
+
+def test_live_view_without_display_serves_on_loopback_and_says_so(
+    monkeypatch: pytest.MonkeyPatch, rng: np.random.Generator
+) -> None:
+    import io
+
+    from gearbench.viz.live import CONNECT_ENV, LiveView
+
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", CONNECT_ENV):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    src, _ = _blocks(2, rng)
+    out = io.StringIO()
+    view = LiveView(src.stream, src.metadata, out=out)  # what `record --view` does
+    assert view.viewer is not None
+    port = view.viewer.web_port
+    with socket.create_connection(("127.0.0.1", port), timeout=2):
+        pass
+    for b in src.blocks():
+        view.submit(b)
+    stats = view.close()
+    text = out.getvalue()
+    assert "no display" in text and f"http://127.0.0.1:{port}/" in text
+    assert "gearbench view REC --serve" in text  # how to look again afterwards
+    assert stats.web_url is not None and stats.web_url.startswith("http://127.0.0.1:")
+    with socket.socket() as s:  # the served viewer stopped with the view
+        s.settimeout(2)
+        assert s.connect_ex(("127.0.0.1", port)) != 0
