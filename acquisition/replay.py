@@ -21,6 +21,7 @@ from __future__ import annotations
 import io
 import math
 import struct
+import threading
 import zlib
 from collections import Counter
 from collections.abc import Iterable, Iterator
@@ -298,7 +299,14 @@ def _build(
 
 # --- chunks and messages ------------------------------------------------------------------------
 
-_ZSTD = zstandard.ZstdDecompressor()
+_LOCAL = threading.local()  # a ZstdDecompressor is not safe for simultaneous use
+
+
+def _zstd() -> zstandard.ZstdDecompressor:
+    d = getattr(_LOCAL, "zstd", None)
+    if d is None:
+        d = _LOCAL.zstd = zstandard.ZstdDecompressor()
+    return d
 
 
 def decompress_chunk(chunk: Chunk) -> bytes:
@@ -310,7 +318,7 @@ def decompress_chunk(chunk: Chunk) -> bytes:
 
 def _decompress(compression: str, data: bytes | memoryview, size: int, crc: int) -> bytes:
     if compression == "zstd":
-        raw = _ZSTD.decompress(data, max_output_size=size)
+        raw = _zstd().decompress(data, max_output_size=size)
     elif compression == "lz4":
         import lz4.frame
 

@@ -353,3 +353,14 @@ def test_reused_zstd_context_gives_zstandard_compress_bytes(rng: np.random.Gener
         assert shim.compress(payload) == zstandard.compress(payload)
         assert shim.compress(payload, 1) == zstandard.compress(payload, 1)
         assert zstandard.decompress(shim.compress(payload), max_output_size=n + 1) == payload
+
+
+def test_concurrent_replays_in_threads_agree(rec_path: Path, data: np.ndarray) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    def replay(_: int) -> bytes:
+        return bits(collect(ReplaySource(rec_path, block_size=777))[1]).tobytes()
+
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(replay, range(8)))
+    assert all(r == bits(data).tobytes() for r in results)
