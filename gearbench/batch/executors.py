@@ -187,7 +187,7 @@ def open_pool(spec: ExecutorSpec | None = None) -> Iterator[Pool]:
                 threads_per_worker=spec.threads_per_worker,
                 processes=True,
                 dashboard_address=None,
-                silence_logs=logging.ERROR,
+                silence_logs=logging.CRITICAL,  # shutdown races log heartbeat errors
             )
         with cluster, Client(cluster) as client:
             yield _pool(client, f"dask LocalCluster ({n} workers)")
