@@ -127,6 +127,7 @@ class WebViewer:
         files: tuple[Path, ...] = (),
     ) -> None:
         self.files = tuple(Path(f) for f in files)
+        self._explicit_ports = grpc_port is not None or web_port is not None
         self.grpc_port = grpc_port or free_port(DEFAULT_GRPC_PORT)
         self.web_port = web_port or free_port(DEFAULT_WEB_PORT)
         self.server_memory_limit = server_memory_limit
@@ -147,6 +148,21 @@ class WebViewer:
         return None if self._proc is None else self._proc.pid
 
     def start(self, timeout_s: float = 20.0) -> WebViewer:
+        """Start the child and wait until both ports listen.
+
+        When the ports were not given and the child cannot bind them (another server took one
+        in the meantime), it retries once on ports chosen by the OS.
+        """
+        try:
+            self._launch(timeout_s)
+        except ViewerError:
+            if self._explicit_ports:
+                raise
+            self.grpc_port, self.web_port = free_port(), free_port()
+            self._launch(timeout_s)
+        return self
+
+    def _launch(self, timeout_s: float) -> None:
         cmd = [
             str(rerun_binary()),
             "--serve-web",
@@ -165,8 +181,9 @@ class WebViewer:
             cmd,
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,  # never a pipe nobody reads (it would fill and block)
             env=env,
+            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
         )
         try:
             _wait_listening(self.grpc_port, self._proc, timeout_s)
@@ -174,7 +191,6 @@ class WebViewer:
         except ViewerError:
             self.stop()
             raise
-        return self
 
     def stop(self) -> None:
         proc, self._proc = self._proc, None
