@@ -24,6 +24,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -133,6 +134,8 @@ def screenshot_url(
                 break
         if ws_url is None:
             raise ViewerError("chromium did not announce its DevTools port")
+        # keep reading stderr, so a chatty Chromium never blocks on a full pipe
+        threading.Thread(target=lambda: [None for _ in proc.stderr or ()], daemon=True).start()
         png.parent.mkdir(parents=True, exist_ok=True)
         asyncio.run(_capture(ws_url, url, png, wait_s, size))
         return png
