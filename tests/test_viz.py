@@ -555,3 +555,33 @@ def test_live_view_without_display_serves_on_loopback_and_says_so(
     with socket.socket() as s:  # the served viewer stopped with the view
         s.settimeout(2)
         assert s.connect_ex(("127.0.0.1", port)) != 0
+
+
+def test_saved_blueprint_puts_spectrum_detections_and_models_on_one_axis(
+    logged: dict[str, Any],
+) -> None:
+    reader = RrdReader(logged["rrd"])
+    (bp,) = reader.blueprints()
+    views: dict[str, dict[str, Any]] = {}
+    for chunk in reader.stream(store=bp).to_chunks():
+        rb = chunk.to_record_batch()
+        row = {
+            n.split(":")[-1]: rb.column(i).to_pylist()[-1] for i, n in enumerate(rb.schema.names)
+        }
+        key = chunk.entity_path.removesuffix("/ViewContents")
+        views.setdefault(key, {}).update(row)
+    by_name = {(v["display_name"] or [""])[0]: v for v in views.values() if v.get("display_name")}
+    for ch in CHANNELS:
+        view = by_name[f"spectrum {ch} (m/s^2 peak vs Hz)"]
+        assert view["class_identifier"] == ["BarChart"]
+        for entity in (
+            paths.spectrum(ch),
+            f"/detections/{ch}/**",
+            paths.model_spectrum("lumped", ch),
+            paths.model_spectrum("contact", ch),
+        ):
+            assert entity in view["query"], (ch, entity, view["query"])
+        assert by_name[f"spectrogram {ch} (dB)"]["class_identifier"] == ["Tensor"]
+    assert by_name["acceleration (m/s^2)"]["space_origin"] == ["/bench/accel"]
+    assert by_name["velocity RMS trend (mm/s)"]["space_origin"] == ["/bench/velocity_rms_mm_s"]
+    assert by_name["events"]["class_identifier"] == ["TextLog"]
