@@ -313,3 +313,29 @@ def test_damaged_file_in_a_subprocess_does_not_hang(tmp_path: Path, recorded: Pa
     )
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert "Traceback" not in r.stderr
+
+
+def test_record_view_gets_every_block(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import gearbench.viz.live as live
+
+    seen: dict[str, object] = {"blocks": []}
+
+    class FakeView:
+        def __init__(self, stream: object, metadata: object) -> None:
+            seen["stream"] = stream
+
+        def submit(self, block: object) -> None:
+            seen["blocks"].append(block)  # type: ignore[attr-defined]
+
+        def close(self) -> None:
+            seen["closed"] = True
+
+    monkeypatch.setattr(live, "LiveView", FakeView)
+    path = tmp_path / "v.mcap"
+    rc, _, err = run(capsys, "record", "--duration", "0.5", "--view", "-o", path)
+    assert rc == 0, err
+    _, data = collect(ReplaySource(path))
+    shown = np.concatenate([b.data for b in seen["blocks"]], axis=1)  # type: ignore[attr-defined]
+    assert seen["closed"] is True and np.array_equal(shown, data)

@@ -199,3 +199,39 @@ def test_truncated_file_streams_a_prefix(tmp_path: Path, fraction: float) -> Non
     info = inspect(cut)
     assert info.status == "truncated" and info.n_samples == n
     assert info.scan is not None and info.scan.bytes_read <= len(raw) * fraction
+
+
+def test_file_size_limit_is_a_clear_error_and_the_start_stays_readable(tmp_path: Path) -> None:
+    # RLIMIT_FSIZE makes writes past 200 kB fail with EFBIG, like a full disk (ENOSPC)
+    path = tmp_path / "full.mcap"
+    script = textwrap.dedent(
+        f"""
+        import resource, signal, sys
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+        from gearbench.cli import main
+        sys.exit(main(["record", "--duration", "4", "--seed", "2",
+                       "--start-time", "2026-01-01T00:00:00Z", "-o", {str(path)!r}]))
+        """
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    r = subprocess.run(
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        timeout=120,
+    )
+    err = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(err) == 1, r.stderr
+    assert "writing" in err[0] and "File too large" in err[0] and "gearbench recover" in err[0]
+    assert path.stat().st_size <= 200_000
+    from acquisition.synthetic import SyntheticConfig, SyntheticNI9234
+
+    src = ReplaySource(path)
+    blocks, got = collect(src)
+    assert src.truncated and len(blocks) >= 8  # ~190 kB of ~16 kB blocks, minus the open chunk
+    cfg = SyntheticConfig(duration_s=4.0, seed=2, start_time_ns=1_767_225_600_000_000_000)
+    _, expected = collect(SyntheticNI9234(cfg))
+    assert np.array_equal(got.view(np.uint32), expected[:, : got.shape[1]].view(np.uint32))
