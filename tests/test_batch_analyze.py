@@ -1,7 +1,9 @@
 """``batch analyze`` end to end: real recordings, three executors, failures, skipping, CLI.
 
-The recordings are made here with the synthetic NI-9234 and the MCAP recorder (4 s each, the
-shortest the default 4 s spectral segment accepts), plus a file of garbage named ``.mcap``.
+The recordings are the project's examples (``recordings/example_*.mcap``, 3 s) and three made
+here with the synthetic NI-9234 and the MCAP recorder (4 s each, the shortest the default 4 s
+spectral segment accepts), plus a file of garbage named ``.mcap``. The executor comparisons use
+1.5 s segments, so that the 3 s examples are analysable too.
 """
 
 from __future__ import annotations
@@ -25,8 +27,11 @@ from threadpoolctl import threadpool_limits
 
 from gearbench.batch import AnalyzeOptions, ExecutorSpec, analyze_batch, read_dataset
 from gearbench.cli import main
+from processing.analysis import AnalysisSettings
 
 T0_NS = 1_796_000_000 * 10**9
+EXAMPLES = Path(__file__).resolve().parents[1] / "recordings"
+SETTINGS = AnalysisSettings(segment_s=1.5)  # the examples are 3 s long
 RUNS = [  # (fault, speed rpm, seed, hours after T0)
     ("healthy", 800.0, 11, 0),
     ("tooth_crack", 820.0, 12, 5),
@@ -64,8 +69,8 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def local_dataset(fleet: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("ds") / "local"
-    summary = analyze_batch([fleet], out)
-    assert len(summary.done) == 3 and len(summary.failed) == 1
+    summary = analyze_batch([fleet, EXAMPLES], out, options=AnalyzeOptions(settings=SETTINGS))
+    assert len(summary.done) == 6 and len(summary.failed) == 1
     return out
 
 
@@ -78,7 +83,10 @@ def test_local_batch_rows_match_the_recordings(fleet: Path, local_dataset: Path)
 
     df = read_dataset(local_dataset)
     runs = df.drop_duplicates("content_hash").set_index("source_path")
-    assert len(runs) == 3
+    assert len(runs) == 6
+    examples = runs.loc[[str(p) for p in sorted(EXAMPLES.glob("example_*.mcap"))]]
+    assert sorted(examples["fault"]) == ["eccentricity_pinion", "healthy", "tooth_crack"]
+    assert (examples["duration_s"] == 3.0).all()  # as recordings/README.md says
     for i, (fault, rpm, seed, hours) in enumerate(RUNS):
         path = fleet / f"run{i}.mcap"
         r = runs.loc[str(path.resolve())]
@@ -91,7 +99,7 @@ def test_local_batch_rows_match_the_recordings(fleet: Path, local_dataset: Path)
         # rows equal a direct analysis of the same file (same code, same defaults, one BLAS
         # thread as in the batch: exact)
         with threadpool_limits(limits=1):
-            direct = analyze_recording(path).features
+            direct = analyze_recording(path, settings=SETTINGS).features
         mine = df[df["content_hash"] == r["content_hash"]]
         a = mine.set_index(["channel", "feature"])["value"].sort_index()
         b = direct.set_index(["channel", "feature"])["value"].sort_index()
@@ -104,9 +112,14 @@ def test_local_cluster_gives_an_identical_dataset(
     fleet: Path, local_dataset: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "cluster"
-    summary = analyze_batch([fleet], out, executor=ExecutorSpec(kind="dask", workers=2))
+    summary = analyze_batch(
+        [fleet, EXAMPLES],
+        out,
+        options=AnalyzeOptions(settings=SETTINGS),
+        executor=ExecutorSpec(kind="dask", workers=2),
+    )
     assert summary.executor == "dask LocalCluster (2 workers)" and summary.n_workers == 2
-    assert len(summary.done) == 3
+    assert len(summary.done) == 6
     [failure] = summary.failed
     assert failure.item.endswith("zz_corrupt.mcap")
     assert failure.error.startswith("RecordingFormatError: ")
@@ -274,7 +287,20 @@ def test_batch_through_a_real_scheduler_and_worker(
     out = tmp_path / "remote"
     items = [str(fleet / "run1.mcap"), str(fleet / "zz_corrupt.mcap")]
     with _dask_cluster(tmp_path) as addr:
-        rc = main(["batch", "analyze", *items, "-o", str(out), "--scheduler", addr, "--json"])
+        rc = main(
+            [
+                "batch",
+                "analyze",
+                *items,
+                "-o",
+                str(out),
+                "--scheduler",
+                addr,
+                "--json",
+                "--segment-s",
+                str(SETTINGS.segment_s),
+            ]
+        )
         s = json.loads(capsys.readouterr().out)
     assert rc == 1  # the corrupt file
     assert s["executor"] == f"dask {addr} (1 workers)" and s["n_workers"] == 1
