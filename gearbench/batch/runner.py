@@ -133,6 +133,8 @@ class BatchSummary:
             f"on {self.executor} -> {self.dataset} ({self.rows_written} rows written)"
         ]
         lines += [f"  failed {f.item}: {f.error}" for f in self.failed]
+        if self.warnings:
+            lines.append(f"  {len(self.warnings)} warning(s) from the runs (--json lists them)")
         return "\n".join(lines)
 
 
