@@ -195,8 +195,40 @@ def _reuse_zstd_in_mcap_writer() -> None:
         setattr(mcap.writer, "zstandard", _ReusedZstd())  # noqa: B010
 
 
-def _utc_iso(ns: int) -> str:
+def utc_iso(ns: int) -> str:
+    """ISO 8601 UTC text of ``ns`` since 1970 (ms resolution)."""
     return dt.datetime.fromtimestamp(ns / 1e9, tz=dt.UTC).isoformat(timespec="milliseconds")
+
+
+def end_record(
+    cont: Continuity,
+    *,
+    n_blocks: int,
+    n_samples: int,
+    first_sample: int,
+    n_events: int,
+    stop_reason: str,
+    **extra: Any,
+) -> dict[str, str]:
+    """The ``gearbench.end`` metadata record (docs/recording-format.md)."""
+    now = time.time_ns()
+    return ms.dump_record(
+        {
+            "n_blocks": n_blocks,
+            "n_samples": n_samples,
+            "first_sample": first_sample,
+            "end_sample": cont.expected_sample,
+            "gaps": [
+                [g.start_sample, g.n_samples, g.after_sequence, g.n_blocks] for g in cont.gaps
+            ],
+            "out_of_order": list(cont.out_of_order),
+            "n_events": n_events,
+            "stop_reason": stop_reason,
+            **extra,
+            "finished_ns": now,
+            "finished_utc": utc_iso(now),
+        }
+    )
 
 
 class Recorder:
@@ -332,7 +364,7 @@ class Recorder:
                     "software_version": version_,
                     "mcap_version": software_version("mcap"),
                     "created_ns": now,
-                    "created_utc": _utc_iso(now),
+                    "created_utc": utc_iso(now),
                     "host": socket.gethostname(),
                     "flush_interval_s": self._flush_wall_s,
                 }
@@ -497,25 +529,15 @@ class Recorder:
         self._guard(self._finish, stop_reason)
 
     def _finish(self, stop_reason: str) -> None:
-        now = time.time_ns()
         self._writer.add_metadata(
             ms.META_END,
-            ms.dump_record(
-                {
-                    "n_blocks": self._n_blocks,
-                    "n_samples": self._n_samples,
-                    "first_sample": self._first_sample,
-                    "end_sample": self._continuity.expected_sample,
-                    "gaps": [
-                        [g.start_sample, g.n_samples, g.after_sequence, g.n_blocks]
-                        for g in self._continuity.gaps
-                    ],
-                    "out_of_order": list(self._continuity.out_of_order),
-                    "n_events": self._n_events,
-                    "stop_reason": stop_reason,
-                    "finished_ns": now,
-                    "finished_utc": _utc_iso(now),
-                }
+            end_record(
+                self._continuity,
+                n_blocks=self._n_blocks,
+                n_samples=self._n_samples,
+                first_sample=self._first_sample,
+                n_events=self._n_events,
+                stop_reason=stop_reason,
             ),
         )
         self._writer.finish()

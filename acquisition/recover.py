@@ -14,19 +14,21 @@ recovery never leaves a half-written ``OUT``.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
-import time
 from dataclasses import dataclass, field
+from io import BytesIO
 from pathlib import Path
 from typing import Any
 
+from mcap.data_stream import ReadDataStream
 from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from acquisition import mcap_schema as ms
 from acquisition.errors import RecordingFormatError, RecordingIOError
-from acquisition.recording import Continuity, Gap, StrPath, _utc_iso
+from acquisition.recording import Continuity, Gap, StrPath, end_record
 from acquisition.replay import (
     DAMAGE_ERRORS,
     MAGIC,
@@ -55,6 +57,7 @@ class RecoveryReport:
     n_samples: int
     fs_hz: float | None
     chunks_skipped: int
+    messages_skipped: int
     gaps: tuple[Gap, ...]
     stop: str
     output_bytes: int
@@ -76,6 +79,7 @@ class RecoveryReport:
             "n_samples": self.n_samples,
             "duration_s": self.duration_s,
             "chunks_skipped": self.chunks_skipped,
+            "messages_skipped": self.messages_skipped,
             "n_gaps": len(self.gaps),
             "stop": self.stop,
             "output_bytes": self.output_bytes,
@@ -126,7 +130,10 @@ class _Copier:
         self, channel_id: int, sequence: int, log_time: int, publish: int, data: Any
     ) -> None:
         if channel_id not in self.channels:
-            raise RecordingFormatError(f"message on unknown channel {channel_id}")
+            raise RecordingFormatError(
+                f"a message is on channel {channel_id}, whose definition was lost (the first "
+                "chunk is damaged): nothing after it can be decoded"
+            )
         if channel_id == self.samples_channel:
             try:
                 blk = ms.decode_sample_block(data)
@@ -153,10 +160,6 @@ class _Copier:
 
     def chunk_records(self, raw: bytes) -> None:
         view = memoryview(raw)
-        from io import BytesIO
-
-        from mcap.data_stream import ReadDataStream
-
         for opcode, body, stop in iter_chunk_records(raw):
             if opcode == _OP_MESSAGE:
                 cid, seq, log_time = MESSAGE_HEAD.unpack_from(raw, body)
@@ -207,7 +210,7 @@ def recover(source: StrPath, output: StrPath, *, overwrite: bool = False) -> Rec
         finally:
             with contextlib.suppress(FileNotFoundError):
                 tmp.unlink()
-    return RecoveryReport(**{**report.__dict__, "output": out, "output_bytes": out.stat().st_size})
+    return dataclasses.replace(report, output=out, output_bytes=out.stat().st_size)
 
 
 def _copy(src: Path, f: Any, size: int, fo: Any, had_footer: bool) -> RecoveryReport:
@@ -265,28 +268,18 @@ def _copy(src: Path, f: Any, size: int, fo: Any, had_footer: bool) -> RecoveryRe
     fs_hz = _fs_of(metadata)
     cont = copier.cont
     if copier.samples_channel is not None and cont is not None:
-        now = time.time_ns()
         w.add_metadata(
             ms.META_END,
-            ms.dump_record(
-                {
-                    "n_blocks": copier.n_blocks,
-                    "n_samples": copier.n_samples,
-                    "first_sample": copier.first_sample,
-                    "end_sample": cont.expected_sample,
-                    "gaps": [
-                        [g.start_sample, g.n_samples, g.after_sequence, g.n_blocks]
-                        for g in cont.gaps
-                    ],
-                    "out_of_order": list(cont.out_of_order),
-                    "n_events": copier.n_events,
-                    "stop_reason": f"recovered by gearbench recover ({stop})",
-                    "recovered_from": str(src),
-                    "recovered_bytes": readable,
-                    "source_bytes": size,
-                    "finished_ns": now,
-                    "finished_utc": _utc_iso(now),
-                }
+            end_record(
+                cont,
+                n_blocks=copier.n_blocks,
+                n_samples=copier.n_samples,
+                first_sample=copier.first_sample,
+                n_events=copier.n_events,
+                stop_reason=f"recovered by gearbench recover ({stop})",
+                recovered_from=str(src),
+                recovered_bytes=readable,
+                source_bytes=size,
             ),
         )
     w.finish()
@@ -301,6 +294,7 @@ def _copy(src: Path, f: Any, size: int, fo: Any, had_footer: bool) -> RecoveryRe
         n_samples=copier.n_samples,
         fs_hz=fs_hz,
         chunks_skipped=chunks_skipped,
+        messages_skipped=copier.messages_skipped,
         gaps=tuple(cont.gaps) if cont is not None else (),
         stop=stop,
         output_bytes=0,
