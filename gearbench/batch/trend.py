@@ -2,7 +2,7 @@
 
 :func:`trend_table` selects the rows to plot (long format, one row per run/channel/feature, with
 the run number); :func:`write_trend_html` renders them as one self-contained HTML page with an
-embedded matplotlib PNG (one panel per feature, one line per channel, markers coloured by
+embedded matplotlib PNG (one panel per feature, one line per channel, marker shape by
 fault) and the table of runs. The page loads nothing from the network.
 """
 
@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -103,51 +104,67 @@ def trend_table(
 
 
 def plot_trend(table: pd.DataFrame, *, by: TrendAxis = "time") -> Any:
-    """A matplotlib figure: one panel per feature, one line per channel, markers by fault."""
+    """A matplotlib figure: one panel per feature, one line per channel, marker shape by fault."""
     if by not in TREND_AXES:
         raise UsageError(f"trend axis must be one of {', '.join(TREND_AXES)}, got {by!r}")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     xcol = {"time": "start_time", "run": "run_number", "speed": "speed_rpm"}[by]
     if by == "time" and table["start_time"].isna().all():
         raise UsageError("the runs have no start time (a sweep?): use --by run or --by speed")
     feats = list(dict.fromkeys(table["feature"]))
     faults = sorted(table["fault"].dropna().unique())
-    colours = {f: plt.get_cmap("tab10")(i % 10) for i, f in enumerate(faults)}
+    markers = dict(zip(faults, itertools.cycle("osD^vPX*<>"), strict=False))
     fig, axes = plt.subplots(
-        len(feats), 1, figsize=(10, 2.4 * len(feats) + 0.8), sharex=True, squeeze=False
+        len(feats), 1, figsize=(11, 2.4 * len(feats) + 0.8), sharex=True, squeeze=False
     )
     for ax, feat in zip(axes[:, 0], feats, strict=True):
         sub = table[table["feature"] == feat].sort_values(xcol, kind="stable")
         for chan, rows in sub.groupby("channel", sort=True):
             # several runs at one x (a sweep over more than speed): no line through them
             style = "-" if rows[xcol].is_unique else ""
-            ax.plot(
+            ax.plot(rows[xcol], rows["value"], style, lw=1.0, alpha=0.8, label=str(chan))
+        for fault, rows in sub.groupby("fault", sort=True):
+            ax.scatter(
                 rows[xcol],
                 rows["value"],
-                style,
-                marker=".",
-                ms=3,
-                lw=0.8,
-                alpha=0.7,
-                label=str(chan),
+                s=22,
+                marker=markers[fault],
+                facecolors="none",
+                edgecolors="k",
+                linewidths=0.7,
+                zorder=3,
             )
-        for fault, rows in sub.groupby("fault", sort=True):
-            ax.scatter(rows[xcol], rows["value"], s=14, color=colours[fault], zorder=3)
         unit = sub["unit"].iloc[0] if len(sub) else ""
         ax.set_ylabel(f"{feat}\n({unit})" if unit else feat, fontsize=8)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left", ncols=4, title="channel", title_fontsize=7)
+        ax.legend(
+            fontsize=7,
+            loc="upper left",
+            bbox_to_anchor=(1.01, 1.0),
+            title="channel",
+            title_fontsize=7,
+        )
+    if by == "run":
+        axes[-1, 0].xaxis.set_major_locator(MaxNLocator(integer=True))
     if faults:
         handles = [
-            plt.Line2D([], [], marker="o", ls="", color=colours[f], label=str(f)) for f in faults
+            plt.Line2D([], [], marker=markers[f], ls="", mfc="none", mec="k", label=str(f))
+            for f in faults
         ]
-        fig.legend(handles=handles, loc="upper right", fontsize=8, title="fault", ncols=4)
+        fig.legend(
+            handles=handles,
+            loc="upper center",
+            fontsize=8,
+            title="fault",
+            ncols=min(len(faults), 7),
+        )
     axes[-1, 0].set_xlabel({"time": "start time (UTC)", "run": "run number", "speed": "rpm"}[by])
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.7 / fig.get_figheight()))
     return fig
 
 
