@@ -912,7 +912,7 @@ def inspect(path: StrPath, *, verify: bool = False) -> RecordingInfo:
         end_sample = cont.expected_sample if cont else 0
         if stats is None:
             topics[ms.TOPIC_SAMPLES] = n_blocks
-    events = read_events(rec, stats=ScanStats() if rec.summary is None else None)
+    events = read_events(rec)
     if stats is None:
         topics[ms.TOPIC_EVENTS] = len(events)
     return RecordingInfo(
