@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as dt
+import functools
 import math
 import os
 import signal
@@ -36,7 +37,6 @@ import numpy as np
 import zstandard
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
-from numba import njit
 from numpy.typing import NDArray
 
 from acquisition import mcap_schema as ms
@@ -149,12 +149,12 @@ class RecordedEvent:
     time_ns: int
 
 
-@njit(cache=True, fastmath=True)
-def block_rms_peak(data: NDArray[np.float32], out: NDArray[np.float32]) -> None:
+def _block_rms_peak(data: NDArray[np.float32], out: NDArray[np.float32]) -> None:
     """RMS (row 0) and peak |a| (row 1) of each channel of a block into ``out`` (2, n_ch).
 
-    One compiled pass per statistic with float64 accumulation: numpy needs five calls whose
-    overhead exceeds the work at 4 x 1024 samples (about 25 us against 2 us per block).
+    Compiled by :func:`block_rms_peak_kernel`: one pass per statistic with float64
+    accumulation; numpy needs five calls whose overhead exceeds the work at 4 x 1024 samples
+    (about 25 us against 2 us per block).
     """
     n_ch, n = data.shape
     for c in range(n_ch):
@@ -193,6 +193,17 @@ def _reuse_zstd_in_mcap_writer() -> None:
 
     if getattr(mcap.writer, "zstandard", None) is zstandard:
         setattr(mcap.writer, "zstandard", _ReusedZstd())  # noqa: B010
+
+
+@functools.cache
+def block_rms_peak_kernel() -> Callable[[NDArray[np.float32], NDArray[np.float32]], None]:
+    """The compiled :func:`_block_rms_peak` (numba is imported here, not by readers)."""
+    from numba import njit
+
+    kernel: Callable[[NDArray[np.float32], NDArray[np.float32]], None] = njit(
+        cache=True, fastmath=True
+    )(_block_rms_peak)
+    return kernel
 
 
 def utc_iso(ns: int) -> str:
@@ -286,6 +297,7 @@ class Recorder:
         self._chunk_size = chunk_size
         self._continuity = Continuity()
         self._stats = np.empty((2, stream.n_channels), dtype=np.float32)  # RMS, peak
+        self._rms_peak = block_rms_peak_kernel()
         self._summary_encoder = ms.BlockSummaryEncoder(
             stream.n_channels,
             metadata.operating_point.speed_rpm,
@@ -456,7 +468,7 @@ class Recorder:
             mseq,
         )
         stats = self._stats
-        block_rms_peak(data, stats)
+        self._rms_peak(data, stats)
         add(self._ch_summary, log_time, self._summary_encoder(first, seq, stats), log_time, mseq)
         self._n_blocks += 1
         if verdict != "out_of_order":  # a replay skips it
