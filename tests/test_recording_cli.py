@@ -339,3 +339,26 @@ def test_record_view_gets_every_block(
     _, data = collect(ReplaySource(path))
     shown = np.concatenate([b.data for b in seen["blocks"]], axis=1)  # type: ignore[attr-defined]
     assert seen["closed"] is True and np.array_equal(shown, data)
+
+
+def test_rerun_mcap_tools_accept_recordings_and_recoveries(
+    recorded: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # an independent reader: the Rust MCAP reader bundled with rerun-sdk ("rerun mcap check")
+    rerun_cli = pytest.importorskip("rerun_cli")
+    exe = Path(rerun_cli.__file__).parent / "rerun"
+
+    def check(path: Path) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [str(exe), "mcap", "check", str(path)], capture_output=True, text=True, timeout=60
+        )
+
+    r = check(recorded)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "ok" in r.stdout and "/bench/accel" in r.stdout and "/bench/summary" in r.stdout
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(recorded.read_bytes()[:150_000])
+    assert check(cut).returncode != 0  # a torn file has no summary
+    rc, _, err = run(capsys, "recover", cut, tmp_path / "fixed.mcap")
+    assert rc == 0, err
+    assert check(tmp_path / "fixed.mcap").returncode == 0
