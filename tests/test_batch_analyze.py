@@ -303,7 +303,7 @@ def test_batch_through_a_real_scheduler_and_worker(
         )
         s = json.loads(capsys.readouterr().out)
     assert rc == 1  # the corrupt file
-    assert s["executor"] == f"dask {addr} (1 workers)" and s["n_workers"] == 1
+    assert s["executor"] == f"dask {addr} (1 worker)" and s["n_workers"] == 1
     assert (s["n_done"], s["n_failed"]) == (1, 1)
     assert s["failed"][0]["error"].startswith("RecordingFormatError: ")
     remote = _parquet_bytes(out)

@@ -190,7 +190,7 @@ def open_pool(spec: ExecutorSpec | None = None) -> Iterator[Pool]:
                 silence_logs=logging.CRITICAL,  # shutdown races log heartbeat errors
             )
         with cluster, Client(cluster) as client:
-            yield _pool(client, f"dask LocalCluster ({n} workers)")
+            yield _pool(client, f"dask LocalCluster ({_workers(n)})")
         return
 
     try:
@@ -209,7 +209,11 @@ def open_pool(spec: ExecutorSpec | None = None) -> Iterator[Pool]:
                 f"(waited {WORKER_WAIT_S:g} s); start some with 'dask worker {spec.scheduler}'"
             ) from None
         n = len(client.scheduler_info()["workers"])
-        yield _pool(client, f"dask {spec.scheduler} ({n} workers)")
+        yield _pool(client, f"dask {spec.scheduler} ({_workers(n)})")
+
+
+def _workers(n: int) -> str:
+    return f"{n} worker" if n == 1 else f"{n} workers"
 
 
 def _pool(client: Any, description: str) -> Pool:
