@@ -8,8 +8,9 @@ length). Baseline, same run: per-sample ``rr.log(rr.Scalars)`` of the same sampl
 
 Each timed run is a fresh process (``python benchmarks/bench_viz.py --child REC OUT 1``), so the
 peak RSS is that run's own; library imports (rerun, ``processing.analysis`` with pandas: 1-2.5 s
-cold on a loaded machine) happen before the clock starts. Recordings are made first: 10 s of the synthetic NI-9234 (healthy,
-seed 0) repeated to length and written with ``acquisition.recording.Recorder``.
+cold on a loaded machine) happen before the clock starts. Recordings are made first: 10 s of
+the synthetic NI-9234 (healthy, seed 0) repeated to length and written with
+``acquisition.recording.Recorder``.
 
     .venv/bin/python benchmarks/bench_viz.py [--quick]      (--quick: 10 min instead of 1 h)
 """
