@@ -71,3 +71,60 @@ def test_internal_error_is_one_line_exit_1(
     assert main(["run"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "internal error: ZeroDivisionError: oops" in err[0]
+
+
+def test_analysis_options_are_the_same_in_analyze_and_batch_analyze() -> None:
+    from gearbench.cli.options import analysis_settings_from_args
+    from processing.analysis import AnalysisSettings
+
+    parser = build_parser()
+    opts = ["--search-speed", "--rpm-range", "100", "2000", "--segment-s", "2", "--sidebands", "2"]
+    opts += ["--harmonics", "4", "--machine-class", "III", "--pinion-teeth", "20"]
+    single = parser.parse_args(["analyze", "r.mcap", *opts])
+    batch = parser.parse_args(["batch", "analyze", "r.mcap", *opts])
+    expected = AnalysisSettings(
+        segment_s=2.0,
+        n_harmonics=4,
+        n_sidebands=2,
+        ser_pairs=min(2, AnalysisSettings().ser_pairs),
+        machine_class="III",
+        rpm_range=(100.0, 2000.0),
+    )
+    assert analysis_settings_from_args(single) == expected == analysis_settings_from_args(batch)
+    for args in (single, batch):
+        assert (args.search_speed, args.pinion_teeth, args.gear_teeth, args.rpm) == (
+            True,
+            20,
+            None,
+            None,
+        )
+    # no analysis option given: None, which both commands read as "the defaults"
+    assert analysis_settings_from_args(parser.parse_args(["analyze", "r.mcap"])) is None
+    assert analysis_settings_from_args(parser.parse_args(["batch", "analyze", "r.mcap"])) is None
+
+
+@pytest.mark.parametrize("command", [["analyze"], ["batch", "analyze"]])
+def test_rpm_range_without_search_speed_is_one_line_exit_2(
+    command: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main([*command, "no-such.mcap", "--rpm-range", "100", "200"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"gearbench {command[0]}: error: --rpm-range only applies with --search-speed"]
+
+
+def test_run_and_validate_share_their_model_options() -> None:
+    from gearbench.cli.options import models_from_arg
+
+    parser = build_parser()
+    run = parser.parse_args(["run"])
+    val = parser.parse_args(["validate", "r.mcap"])
+    assert models_from_arg(run.model) == ("lumped", "contact")  # run: both by default
+    assert models_from_arg(val.model) == ("lumped",)  # validate: lumped by default
+    for argv in (["run"], ["validate", "r.mcap"]):
+        a = parser.parse_args([*argv, "--model", "contact", "-o", "d", "--tolerances", "t.toml"])
+        assert (models_from_arg(a.model), str(a.out), str(a.tolerances)) == (
+            ("contact",),
+            "d",
+            "t.toml",
+        )
+        assert parser.parse_args([*argv, "--calibrate"]).calibrate is True

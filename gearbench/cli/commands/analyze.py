@@ -6,6 +6,7 @@ import argparse
 import math
 from typing import Any
 
+from gearbench.cli.options import add_analysis_options, analysis_settings_from_args
 from gearbench.cli.output import add_json_flag, print_json
 
 NAME = "analyze"
@@ -15,71 +16,8 @@ ORDER = 30
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", metavar="REC", help="an MCAP recording (.mcap)")
-    parser.add_argument(
-        "--pinion-teeth", type=int, default=None, help="pinion teeth (default: the recording's)"
-    )
-    parser.add_argument(
-        "--gear-teeth", type=int, default=None, help="gear teeth (default: the recording's)"
-    )
-    speed = parser.add_mutually_exclusive_group()
-    speed.add_argument(
-        "--rpm",
-        type=float,
-        default=None,
-        help="nominal pinion speed to search around (default: the recording's operating point)",
-    )
-    speed.add_argument(
-        "--search-speed",
-        action="store_true",
-        help="ignore the recorded speed and estimate it over --rpm-range",
-    )
-    parser.add_argument(
-        "--rpm-range",
-        type=float,
-        nargs=2,
-        default=None,
-        metavar=("LO", "HI"),
-        help="pinion speeds searched with --search-speed (rpm, default 60 6000)",
-    )
-    parser.add_argument(
-        "--segment-s",
-        type=float,
-        default=None,
-        help="spectral segment length (s, default 4: 0.25 Hz resolution)",
-    )
-    parser.add_argument(
-        "--harmonics", type=int, default=None, help="mesh harmonics reported (default 3)"
-    )
-    parser.add_argument(
-        "--sidebands", type=int, default=None, help="sideband orders per shaft (default 3)"
-    )
-    parser.add_argument(
-        "--machine-class",
-        choices=("I", "II", "III", "IV"),
-        default=None,
-        help="ISO 10816-1 machine class for the velocity zone (default I)",
-    )
+    add_analysis_options(parser)
     add_json_flag(parser)
-
-
-def _settings(args: argparse.Namespace) -> Any:
-    import dataclasses
-
-    from processing.analysis import AnalysisSettings
-
-    changes: dict[str, Any] = {}
-    if args.segment_s is not None:
-        changes["segment_s"] = args.segment_s
-    if args.harmonics is not None:
-        changes["n_harmonics"] = args.harmonics
-    if args.sidebands is not None:
-        changes["n_sidebands"] = args.sidebands
-        changes["ser_pairs"] = min(args.sidebands, AnalysisSettings().ser_pairs)
-    if args.machine_class is not None:
-        changes["machine_class"] = args.machine_class
-    if args.rpm_range is not None:
-        changes["rpm_range"] = tuple(args.rpm_range)
-    return dataclasses.replace(AnalysisSettings(), **changes)
 
 
 def _fmt(v: float, spec: str = ".4g") -> str:
@@ -88,16 +26,14 @@ def _fmt(v: float, spec: str = ".4g") -> str:
 
 def run(args: argparse.Namespace) -> int:
     from gearbench.analysis import analyze_recording
-    from gearbench.errors import UsageError
 
-    if args.rpm_range is not None and not args.search_speed:
-        raise UsageError("--rpm-range only applies with --search-speed")
+    settings = analysis_settings_from_args(args)
     result = analyze_recording(
         args.recording,
         teeth_pinion=args.pinion_teeth,
         teeth_gear=args.gear_teeth,
         rpm=args.rpm,
-        settings=_settings(args),
+        settings=settings,
         search_speed=args.search_speed,
     )
     if args.json:

@@ -15,6 +15,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gearbench.cli.options import add_analysis_options, analysis_settings_from_args
+
 NAME = "batch"
 HELP = "analyse many recordings or run model sweeps in parallel (in-process or on Dask)"
 ORDER = 70
@@ -70,32 +72,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="with --validate: per-run validation reports, DIR/<key>/ (default: DATASET-reports)",
     )
-    g = a.add_argument_group("analysis (as in gearbench analyze)")
-    g.add_argument(
-        "--pinion-teeth", type=int, default=None, metavar="Z", help="default: each recording's"
-    )
-    g.add_argument(
-        "--gear-teeth", type=int, default=None, metavar="Z", help="default: each recording's"
-    )
-    speed = g.add_mutually_exclusive_group()
-    speed.add_argument(
-        "--rpm", type=float, default=None, metavar="N", help="nominal pinion speed (rpm)"
-    )
-    speed.add_argument(
-        "--search-speed", action="store_true", help="estimate the speed, ignore the recorded one"
-    )
-    g.add_argument(
-        "--segment-s", type=float, default=None, metavar="S", help="spectral segment (s, default 4)"
-    )
-    g.add_argument(
-        "--harmonics", type=int, default=None, metavar="N", help="mesh harmonics (default 3)"
-    )
-    g.add_argument(
-        "--sidebands", type=int, default=None, metavar="N", help="sideband orders (default 3)"
-    )
-    g.add_argument(
-        "--machine-class", choices=("I", "II", "III", "IV"), default=None, help="ISO class"
-    )
+    add_analysis_options(a.add_argument_group("analysis (as in gearbench analyze)"))
     _executor_options(a)
     a.add_argument("--json", action="store_true", help="print the summary as JSON")
 
@@ -159,23 +136,6 @@ def _progress(args: argparse.Namespace) -> bool:
     return not args.no_progress and sys.stderr.isatty()
 
 
-def _settings(args: argparse.Namespace) -> Any:
-    """AnalysisSettings from the analysis flags, or None when none is given (the defaults)."""
-    from processing.analysis import AnalysisSettings
-
-    changes: dict[str, Any] = {}
-    if args.segment_s is not None:
-        changes["segment_s"] = args.segment_s
-    if args.harmonics is not None:
-        changes["n_harmonics"] = args.harmonics
-    if args.sidebands is not None:
-        changes["n_sidebands"] = args.sidebands
-        changes["ser_pairs"] = min(args.sidebands, AnalysisSettings().ser_pairs)
-    if args.machine_class is not None:
-        changes["machine_class"] = args.machine_class
-    return AnalysisSettings(**changes) if changes else None
-
-
 def _finish(summary: Any, as_json: bool) -> int:
     from gearbench.cli.output import print_json
 
@@ -195,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
             search_speed=args.search_speed,
             teeth_pinion=args.pinion_teeth,
             teeth_gear=args.gear_teeth,
-            settings=_settings(args),
+            settings=analysis_settings_from_args(args),
             validate=args.validate,
             reports_dir=(args.reports or f"{args.output.rstrip('/')}-reports")
             if args.validate

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
+from gearbench.cli.options import add_validation_options, models_from_arg
 from gearbench.cli.output import add_json_flag, print_json
 
 NAME = "run"
@@ -27,30 +27,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--duration", type=float, default=10.0, help="length of the run (s), default 10"
     )
     parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    parser.add_argument(
-        "--model",
-        choices=("lumped", "contact", "both"),
-        default="both",
-        help="model(s) to simulate and score (default: both)",
-    )
-    parser.add_argument(
-        "-o",
-        "--out",
-        type=Path,
-        default=None,
-        metavar="DIR",
-        help="output folder for everything (default: recording in recordings/, "
+    add_validation_options(
+        parser,
+        model_default="both",
+        out_help="output folder for everything (default: the recording in recordings/, "
         "report and .rrd in out/<run id>/)",
-    )
-    parser.add_argument(
-        "--tolerances",
-        type=Path,
-        default=None,
-        metavar="FILE",
-        help="TOML file of tolerances per metric (see docs/validation.md)",
-    )
-    parser.add_argument(
-        "--calibrate", action="store_true", help="also calibrate the lumped model (slower)"
     )
     parser.add_argument("--no-rrd", action="store_true", help="skip the Rerun .rrd file")
     add_json_flag(parser)
@@ -72,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     if args.fault not in FAULTS:
         raise UsageError(f"--fault must be one of {', '.join(FAULTS)}; got {args.fault!r}")
     OperatingPoint(args.rpm, args.torque)  # validates speed and torque (ParameterError)
-    models = ("lumped", "contact") if args.model == "both" else (args.model,)
+    models = models_from_arg(args.model)
     cfg = RunConfig(
         speed_rpm=args.rpm,
         load_torque_nm=args.torque,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gearbench.cli.options import add_validation_options, models_from_arg
 from gearbench.cli.output import add_json_flag, print_json
 
 NAME = "validate"
@@ -14,31 +15,10 @@ ORDER = 60
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", type=Path, metavar="REC", help="an MCAP recording")
-    parser.add_argument(
-        "--model",
-        choices=("lumped", "contact", "both"),
-        default="lumped",
-        help="model(s) to score against (default: lumped)",
-    )
-    parser.add_argument(
-        "-o",
-        "--out",
-        type=Path,
-        default=None,
-        metavar="DIR",
-        help="output folder for the report (default: out/<recording name>)",
-    )
-    parser.add_argument(
-        "--tolerances",
-        type=Path,
-        default=None,
-        metavar="FILE",
-        help="TOML file of tolerances per metric (see docs/validation.md)",
-    )
-    parser.add_argument(
-        "--calibrate",
-        action="store_true",
-        help="also fit lumped support stiffness/damping/mesh-stiffness variation to the recording",
+    add_validation_options(
+        parser,
+        model_default="lumped",
+        out_help="output folder for the report (default: out/<recording name>)",
     )
     parser.add_argument("--rrd", action="store_true", help="also save Rerun views (views.rrd)")
     add_json_flag(parser)
@@ -52,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
         validate_recording,
     )
 
-    models = ("lumped", "contact") if args.model == "both" else (args.model,)
+    models = models_from_arg(args.model)
     tol = load_tolerances(args.tolerances)
     result = validate_recording(
         args.recording,
