@@ -324,15 +324,35 @@ def _check_op(op: OperatingPoint) -> None:
         raise ParameterError(f"op must be an OperatingPoint, got {type(op).__name__}")
 
 
+def _pitch_frame_forces(
+    fp: FloatArray, ff: FloatArray, alpha: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """F_t, F_r, F_total of the mesh force on the gear, F_p y + F_f x (N).
+
+    F_f is the net friction force on the gear along +x, and x points from the pinion-centre
+    side of the line of action to the gear-centre side, so in the (x, y) frame the centres are
+    O_p = (-r_bp, 0), O_g = (r_bg, T1T2). The radial direction (line of centres, pinion to
+    gear) is then r = (cos a, sin a) and the tangential one (perpendicular to it, the gear's
+    running sense at the pitch point) t = (-sin a, cos a):
+
+        F_t = F_p cos a - F_f sin a,      F_r = F_p sin a + F_f cos a.
+
+    (The seed writes F_t = F_p cos a + F_f sin a, F_r = F_p sin a - F_f cos a: the same with
+    its x pointing the other way, ``docs/model.md`` section 1.)
+    """
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    ft = fp * ca - ff * sa
+    fr = fp * sa + ff * ca
+    return ft, fr, np.hypot(ft, fr)
+
+
 def _forces(
     kw: FloatArray, cw: FloatArray, delta: FloatArray, delta_dot: FloatArray, alpha: float
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """F_p, F_f, F_t, F_r, F_total from kernel samples (n, 6) and delta, delta_dot (n,)."""
     fp = kw[:, 1] * delta + cw[:, 1] * delta_dot
     ff = kw[:, 0] * delta + cw[:, 0] * delta_dot
-    ft = fp * math.cos(alpha) + ff * math.sin(alpha)
-    fr = fp * math.sin(alpha) - ff * math.cos(alpha)
-    return fp, ff, ft, fr, np.hypot(ft, fr)
+    return (fp, ff, *_pitch_frame_forces(fp, ff, alpha))
 
 
 # --------------------------------------------------------------------------------------------
@@ -756,26 +776,29 @@ def _rk4_substep(
     q: FloatArray,
     v: FloatArray,
     h: float,
-    kwa: FloatArray,
-    cwa: FloatArray,
-    kwm: FloatArray,
-    cwm: FloatArray,
-    kwb: FloatArray,
-    cwb: FloatArray,
+    kwc: FloatArray,
     minv: FloatArray,
     ks: FloatArray,
     cs: FloatArray,
     p: FloatArray,
-    a1: FloatArray,
-    a2: FloatArray,
-    a3: FloatArray,
-    a4: FloatArray,
-    qt: FloatArray,
-    vt: FloatArray,
-    v2: FloatArray,
-    v3: FloatArray,
+    work: FloatArray,
 ) -> None:
-    """One classical RK4 step of length h in place, kernels at start, middle and end given."""
+    """One classical RK4 step of length h in place.
+
+    ``kwc`` (6, 6) holds the kernel rows kw, cw at the start, middle and end of the step;
+    ``work`` (8, 6) is scratch space.
+    """
+    kwa, cwa, kwm, cwm, kwb, cwb = kwc[0], kwc[1], kwc[2], kwc[3], kwc[4], kwc[5]
+    a1, a2, a3, a4, qt, vt, v2, v3 = (
+        work[0],
+        work[1],
+        work[2],
+        work[3],
+        work[4],
+        work[5],
+        work[6],
+        work[7],
+    )
     _accel(q, v, kwa, cwa, minv, ks, cs, p, a1)
     for j in range(6):
         qt[j] = q[j] + 0.5 * h * v[j]
@@ -835,6 +858,7 @@ def _rk4_run(
     NDArray[np.int64],
     FloatArray,
     FloatArray,
+    float,
 ]:
     """RK4 with step ``dt``; every ``n_sub`` steps one output sample (``n_out`` in all).
 
@@ -842,8 +866,10 @@ def _rk4_run(
     crossing; phases ``jumps``) is split there and each side uses one-sided kernel values,
     which keeps the fourth order of the scheme for the piecewise-smooth coefficients.
 
-    Returns q, v, a (n_out, 6), F_p, F_f (n_out,), pairs (n_out,) and, at every internal step,
-    the mass-weighted rigid rotation z and its rate (for removing the rigid drift).
+    Returns q, v, a (n_out, 6), F_p, F_f (n_out,), pairs (n_out,), at every internal step the
+    mass-weighted rigid rotation z and its rate (for removing the rigid drift), and the least
+    F_p over all internal steps and both sides of every kernel jump (the contact-loss test,
+    which the output samples alone can miss).
     """
     minv = 1.0 / mass
     n_steps = n_sub * (n_out - 1)
@@ -858,79 +884,37 @@ def _rk4_run(
     jw = mass[2] + mass[5]
     q = q0.copy()
     v = v0.copy()
-    kwa = np.zeros(6)
-    cwa = np.zeros(6)
-    kwm = np.zeros(6)
-    cwm = np.zeros(6)
-    kwb = np.zeros(6)
-    cwb = np.zeros(6)
-    a1, a2, a3, a4 = np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6)
-    qt, vt, v2, v3 = np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6)
+    # kernel rows at the start (kwa, cwa), middle (kwm, cwm) and end (kwb, cwb) of a substep
+    kwc = np.zeros((6, 6))
+    kwa, cwa, kwm, cwm, kwb, cwb = kwc[0], kwc[1], kwc[2], kwc[3], kwc[4], kwc[5]
+    work = np.zeros((8, 6))
     acc = np.zeros(6)
     n_act = mesh_coefficients(_EDGE, par, kwa, cwa)
+    fp_min = kwa[1] * (q[1] + q[2] - q[4] - q[5]) + cwa[1] * (v[1] + v[2] - v[4] - v[5])
     k = 0
     for step in range(n_steps + 1):
         if step > 0:
-            t0 = (step - 1) * dt
             t1 = step * dt
-            ta = t0
+            ta = (step - 1) * dt
             while True:
+                # substeps up to each kernel jump inside the step, one-sided values at it
                 pj = _next_jump(f_m * ta, f_m * t1, jumps)
-                if pj < 0.0:
-                    break
-                tb = pj / f_m
+                last = pj < 0.0
+                tb = t1 if last else pj / f_m
                 mesh_coefficients(0.5 * f_m * (ta + tb), par, kwm, cwm)
-                mesh_coefficients(pj - _EDGE, par, kwb, cwb)
-                _rk4_substep(
-                    q,
-                    v,
-                    tb - ta,
-                    kwa,
-                    cwa,
-                    kwm,
-                    cwm,
-                    kwb,
-                    cwb,
-                    minv,
-                    ks,
-                    cs,
-                    p,
-                    a1,
-                    a2,
-                    a3,
-                    a4,
-                    qt,
-                    vt,
-                    v2,
-                    v3,
-                )
+                if last:
+                    n_act = mesh_coefficients(f_m * t1, par, kwb, cwb)
+                else:
+                    mesh_coefficients(pj - _EDGE, par, kwb, cwb)
+                _rk4_substep(q, v, tb - ta, kwc, minv, ks, cs, p, work)
+                dl = q[1] + q[2] - q[4] - q[5]
+                dd = v[1] + v[2] - v[4] - v[5]
+                fp_min = min(fp_min, kwb[1] * dl + cwb[1] * dd)
+                if last:
+                    break
                 mesh_coefficients(pj + _EDGE, par, kwa, cwa)
+                fp_min = min(fp_min, kwa[1] * dl + cwa[1] * dd)
                 ta = tb
-            mesh_coefficients(0.5 * f_m * (ta + t1), par, kwm, cwm)
-            n_act = mesh_coefficients(f_m * t1, par, kwb, cwb)
-            _rk4_substep(
-                q,
-                v,
-                t1 - ta,
-                kwa,
-                cwa,
-                kwm,
-                cwm,
-                kwb,
-                cwb,
-                minv,
-                ks,
-                cs,
-                p,
-                a1,
-                a2,
-                a3,
-                a4,
-                qt,
-                vt,
-                v2,
-                v3,
-            )
             for j in range(6):
                 kwa[j] = kwb[j]
                 cwa[j] = cwb[j]
@@ -948,7 +932,7 @@ def _rk4_run(
             off[k] = kwa[0] * dl + cwa[0] * dd
             opairs[k] = n_act
             k += 1
-    return oq, ov, oa, ofp, off, opairs, zf, zdf
+    return oq, ov, oa, ofp, off, opairs, zf, zdf, fp_min
 
 
 def kernel_discontinuities(sys_: LumpedSystem) -> FloatArray:
@@ -1065,7 +1049,7 @@ def simulate(
                 "6 finite values in the DOF order x_p, y_p, theta_p, x_g, y_g, theta_g",
             )
             target[:] = g0 * r
-    q, v, a, fp, ff, pairs, zf, zdf = _rk4_run(
+    q, v, a, fp, ff, pairs, zf, zdf, fp_min = _rk4_run(
         sys_.kernel,
         sys_.mass,
         sys_.stiffness,
@@ -1091,9 +1075,7 @@ def simulate(
             v[j] -= zd_mean
             a[j] -= zdd_mean
     disp, vel, acc = q / r[:, None], v / r[:, None], a / r[:, None]
-    alpha = pair.pressure_angle_rad
-    ft = fp * math.cos(alpha) + ff * math.sin(alpha)
-    fr = fp * math.sin(alpha) - ff * math.cos(alpha)
+    ft, fr, ftot = _pitch_frame_forces(fp, ff, pair.pressure_angle_rad)
     return Response(
         model="lumped",
         t_s=t,
@@ -1103,13 +1085,13 @@ def simulate(
         mesh_force_n=fp,
         tangential_force_n=ft,
         radial_force_n=fr,
-        total_force_n=np.hypot(ft, fr),
+        total_force_n=ftot,
         transmission_error_m=delta,
         pairs_in_contact=np.where(fp > 0, pairs, 0).astype(np.int64),
         speed_rpm=op.speed_rpm,
         load_torque_nm=op.load_torque_nm,
         mesh_frequency_hz=f_m,
-        contact_loss=bool(np.min(fp) <= 0.0),
+        contact_loss=bool(min(fp_min, float(np.min(fp))) <= 0.0),
         unstable=ss.unstable,
         info={
             "integrator": "RK4 fixed step (numba)",

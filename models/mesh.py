@@ -195,7 +195,8 @@ def mesh_coefficients(
     """Fill ``kw``/``cw`` (6,) for mesh phase ``phase`` (cycles); return the pairs in contact.
 
     ``kw[1]`` is the total mesh stiffness k_m (N/m), ``cw[1]`` the mesh damping (N s/m),
-    ``kw[0] delta + cw[0] delta_dot`` the net friction force sum_j lambda_j f F_j (N).
+    ``kw[0] delta + cw[0] delta_dot`` the net friction force sum_j lambda_j f F_j on the gear
+    along +x (N); the pinion gets the opposite.
     """
     phi = phase - math.floor(phase)
     sa = par[P_SA]

@@ -208,3 +208,19 @@ def test_bad_simulation_arguments_name_the_parameter() -> None:
     ):
         with pytest.raises(ParameterError, match=name):
             simulate(GearPair(**kwargs), OP, duration_s=0.01)  # type: ignore[arg-type]
+
+
+def test_contact_loss_is_found_between_the_output_samples() -> None:
+    # Inside the contact-loss band (docs/model.md section 11: 2198..2388 rpm) F_p(t) < 0 for a
+    # part of each mesh period. With an output step of 8 mesh periods every sample sees the
+    # same phase, where F_p > 0; the flag must still be set (checked at every internal step).
+    op = OperatingPoint(2300.0, 165.0)
+    f_m = PAIR.mesh_frequency_hz(op.speed_rpm)
+    assert steady_state(PAIR, op).contact_loss
+    resp = simulate(PAIR, op, duration_s=0.3, out_step_s=8 / f_m)
+    assert np.min(resp.mesh_force_n[resp.t_s > 0.1]) > 0.0  # the samples alone miss it
+    assert resp.contact_loss
+    # and at the seed point, where F_p stays within +-5 % of its mean, it is not set
+    assert not simulate(
+        PAIR, OP, duration_s=0.3, out_step_s=8 / PAIR.mesh_frequency_hz(800.0)
+    ).contact_loss
