@@ -377,6 +377,54 @@ def _next_event(u: float, p: NDArray[np.float64]) -> float:
 
 
 @njit(cache=True)
+def _drive_pen(
+    delta: float,
+    i: int,
+    ep: NDArray[np.float64],
+    eg: NDArray[np.float64],
+    npe: int,
+    nge: int,
+) -> float:
+    """Penetration of drive pair i (m) at the drive deflection ``delta``, pitch errors added."""
+    pen = delta
+    if npe > 0:
+        pen += ep[i % npe]
+    if nge > 0:
+        pen -= eg[i % nge]
+    return pen
+
+
+@njit(cache=True)
+def _back_pen(
+    pen0: float,
+    i: int,
+    ep: NDArray[np.float64],
+    eg: NDArray[np.float64],
+    npe: int,
+    nge: int,
+) -> float:
+    """Penetration of back pair i (pinion tooth i, gear tooth i + 1) at the error-free ``pen0``."""
+    pen = pen0
+    if npe > 0:
+        pen -= ep[i % npe]
+    if nge > 0:
+        pen += eg[(i + 1) % nge]
+    return pen
+
+
+@njit(cache=True)
+def _back_deflection(z: NDArray[np.float64], p: NDArray[np.float64]) -> tuple[float, float]:
+    """Error-free back-flank penetration pen'_0 (m) and its rate (m/s)."""
+    nbx = p[P_SIN2]
+    nby = -p[P_COS2]
+    dxy = (z[0] - z[3]) * nbx + (z[1] - z[4]) * nby
+    dxy_dot = (z[6] - z[9]) * nbx + (z[7] - z[10]) * nby
+    pen0 = dxy - p[P_RBP] * z[2] + p[P_RBG] * z[5] - p[P_JBN]
+    pen0_dot = dxy_dot - p[P_RBP] * z[8] + p[P_RBG] * z[11]
+    return pen0, pen0_dot
+
+
+@njit(cache=True)
 def _eval(
     t: float,
     z: NDArray[np.float64],
@@ -426,11 +474,7 @@ def _eval(
     delta = z[1] + rbp * z[2] - z[4] - rbg * z[5]
     delta_dot = z[7] + rbp * z[8] - z[10] - rbg * z[11]
     for i in range(win[0], win[1] + 1):
-        pen = delta
-        if npe > 0:
-            pen += ep[i % npe]
-        if nge > 0:
-            pen -= eg[i % nge]
+        pen = _drive_pen(delta, i, ep, eg, npe, nge)
         if pen <= 0.0:
             continue
         fe, _ = _elastic(pen, p)
@@ -462,17 +506,10 @@ def _eval(
         nbx = s2
         nby = -c2
         # back line: T1' = O1 + r_bp (cos 2a, sin 2a); sliding direction t_b = (cos 2a, sin 2a)
-        dxy = (z[0] - z[3]) * nbx + (z[1] - z[4]) * nby
-        dxy_dot = (z[6] - z[9]) * nbx + (z[7] - z[10]) * nby
-        pen0 = dxy - rbp * z[2] + rbg * z[5] - p[P_JBN]
-        pen0_dot = dxy_dot - rbp * z[8] + rbg * z[11]
+        pen0, pen0_dot = _back_deflection(z, p)
         cpt = 2.0 * p[P_SP] + 0.5 * pb
         for i in range(win[2], win[3] + 1):
-            pen = pen0
-            if npe > 0:
-                pen -= ep[i % npe]
-            if nge > 0:
-                pen += eg[(i + 1) % nge]
+            pen = _back_pen(pen0, i, ep, eg, npe, nge)
             if pen <= 0.0:
                 continue
             fe, _ = _elastic(pen, p)
@@ -571,23 +608,13 @@ def _contact_energy(
     e = 0.0
     delta = z[1] + rbp * z[2] - z[4] - rbg * z[5]
     for i in range(win[0], win[1] + 1):
-        pen = delta
-        if npe > 0:
-            pen += ep[i % npe]
-        if nge > 0:
-            pen -= eg[i % nge]
+        pen = _drive_pen(delta, i, ep, eg, npe, nge)
         if pen > 0.0:
             e += _elastic(pen, p)[1]
     if win[3] >= win[2]:
-        c2 = math.cos(2.0 * p[P_ALPHA])
-        s2 = math.sin(2.0 * p[P_ALPHA])
-        pen0 = (z[0] - z[3]) * s2 - (z[1] - z[4]) * c2 - rbp * z[2] + rbg * z[5] - p[P_JBN]
+        pen0, _ = _back_deflection(z, p)
         for i in range(win[2], win[3] + 1):
-            pen = pen0
-            if npe > 0:
-                pen -= ep[i % npe]
-            if nge > 0:
-                pen += eg[(i + 1) % nge]
+            pen = _back_pen(pen0, i, ep, eg, npe, nge)
             if pen > 0.0:
                 e += _elastic(pen, p)[1]
     return e

@@ -88,6 +88,55 @@ def test_mean_tangential_force_equals_torque_balance(seed_run: Response) -> None
     assert_allclose(s["tangential_mean"], m0["tangential_mean"], rtol=1e-3)
 
 
+@pytest.mark.parametrize(
+    "case",
+    ["seed", "seed_adams_velocities", "skew_18_90"],
+)
+def test_mean_forces_equal_the_bearing_reactions(seed_run: Response, case: str) -> None:
+    # Independent of any F_t/F_r formula: integrating the x and y equations of motion of each
+    # centre over a window [t0, t1] gives the mean mesh force on it,
+    #   <F_mesh,x> = (k int x dt + c (x(t1) - x(t0)) + m (x'(t1) - x'(t0))) / (t1 - t0),
+    # i.e. minus the mean bearing reaction (plus the inertia and damper terms, which vanish in
+    # a periodic steady state but not over a finite window). Rotated into the tangential/radial
+    # frame of the line of centres, built from the centre positions alone
+    # (tests/test_lumped_forces.py::pitch_frame), it must equal mean_forces' F_t and F_r on the
+    # gear and minus them on the pinion. mean_forces integrates the forces exactly; the
+    # trapezoid of x at 10 us is the only quadrature here: measured <= 4e-4 N against a 2 us
+    # output step, so 0.05 N leaves a margin of 100. A reversed friction term would move F_r
+    # by 2 |<F_f>| cos a: 37 N at the seed point, 83 N with the ADAMS velocities, 95 N on
+    # the 18/90 pair.
+    from tests.test_lumped_forces import pitch_frame
+
+    if case == "seed":
+        pair, r = SEED, seed_run
+    elif case == "seed_adams_velocities":
+        pair = SEED
+        prm = ContactParams(stiction_velocity_m_s=0.1, friction_velocity_m_s=1.0)
+        r = simulate_contact(pair, SEED_OP, prm, duration_s=0.12, out_step_s=1e-5)
+    else:
+        pair = GearPair(teeth_pinion=18, teeth_gear=90)
+        r = simulate_contact(pair, SEED_OP, duration_s=0.12, out_step_s=1e-5)
+    t0 = 0.06
+    m = mean_forces(r, t0)
+    k0 = int(np.searchsorted(r.t_s, t0))
+    t = r.t_s[k0:]
+    span = float(t[-1] - t[0])
+    kpx, kpy, kgx, kgy = r.info["support_stiffness_n_per_m"]
+    zeta = r.info["support_damping_ratio"]
+    mass = (pair.pinion_mass_kg, pair.pinion_mass_kg, pair.gear_mass_kg, pair.gear_mass_kg)
+    force = []
+    for j, k, mj in zip((0, 1, 3, 4), (kpx, kpy, kgx, kgy), mass, strict=True):
+        x, v = r.displacement[j, k0:], r.velocity[j, k0:]
+        c = 2.0 * zeta * math.sqrt(k * mj)
+        force.append((k * np.trapezoid(x, t) + c * (x[-1] - x[0]) + mj * (v[-1] - v[0])) / span)
+    fr = pitch_frame(pair)
+    f_p, f_g = np.array(force[:2]), np.array(force[2:])
+    assert_allclose(f_g @ fr["t"], m["tangential_mean"], atol=0.05)
+    assert_allclose(f_g @ fr["r"], m["radial_mean"], atol=0.05)
+    assert_allclose(f_p @ fr["t"], -m["tangential_mean"], atol=0.05)
+    assert_allclose(f_p @ fr["r"], -m["radial_mean"], atol=0.05)
+
+
 def _energy(r: Response, pair: GearPair, op: OperatingPoint) -> np.ndarray:
     """Kinetic + support + tooth elastic energy (J) at the output times, computed here."""
     d, v = r.displacement, r.velocity
