@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from types import TracebackType
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,9 +10,10 @@ from numpy.typing import NDArray
 from acquisition.contracts import Block, RunMetadata, StreamDescription, make_block
 from acquisition.errors import ConfigurationError
 from acquisition.pacing import Pacer
+from acquisition.source import SourceBase
 
 
-class ArraySource:
+class ArraySource(SourceBase):
     """Yields blocks of ``block_size`` samples from ``data`` (n_channels, n_samples), SI units.
 
     Samples are converted to float32 once; the last block may be shorter.
@@ -43,14 +43,6 @@ class ArraySource:
         self._block_size = block_size
         self._realtime = realtime
 
-    @property
-    def stream(self) -> StreamDescription:
-        return self._stream
-
-    @property
-    def metadata(self) -> RunMetadata:
-        return self._metadata
-
     def blocks(self) -> Iterator[Block]:
         pacer = Pacer(self._stream.fs_hz) if self._realtime else None
         n = self._data.shape[1]
@@ -59,14 +51,3 @@ class ArraySource:
             if pacer is not None:
                 pacer.wait_until_sample(stop)
             yield make_block(self._stream, self._data[:, start:stop], start, seq)
-
-    def __enter__(self) -> ArraySource:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        return None

@@ -68,6 +68,13 @@ def _message(
         )
 
 
+# Fields 1 and 2 of SampleBlock and BlockSummary: which block a message is about.
+_BLOCK_ID_FIELDS = (
+    ("first_sample", 1, _F.TYPE_UINT64, False),
+    ("sequence", 2, _F.TYPE_UINT64, False),
+)
+
+
 @functools.cache
 def file_descriptor_set() -> bytes:
     """The binary ``FileDescriptorSet`` of ``gearbench/recording.proto`` (all three messages).
@@ -97,8 +104,7 @@ def file_descriptor_set() -> bytes:
         fdp,
         "SampleBlock",
         [
-            ("first_sample", 1, _F.TYPE_UINT64, False),
-            ("sequence", 2, _F.TYPE_UINT64, False),
+            *_BLOCK_ID_FIELDS,
             ("n_channels", 3, _F.TYPE_UINT32, False),
             ("n_samples", 4, _F.TYPE_UINT32, False),
             ("fs_hz", 5, _F.TYPE_DOUBLE, False),
@@ -109,8 +115,7 @@ def file_descriptor_set() -> bytes:
         fdp,
         "BlockSummary",
         [
-            ("first_sample", 1, _F.TYPE_UINT64, False),
-            ("sequence", 2, _F.TYPE_UINT64, False),
+            *_BLOCK_ID_FIELDS,
             ("rms", 3, _F.TYPE_FLOAT, True),
             ("peak", 4, _F.TYPE_FLOAT, True),
             ("speed_rpm", 5, _F.TYPE_DOUBLE, False),

@@ -27,7 +27,6 @@ from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import TracebackType
 from typing import IO, Any, NamedTuple
 
 import numpy as np
@@ -46,6 +45,7 @@ from acquisition.contracts import Block, RunMetadata, StreamDescription
 from acquisition.errors import ConfigurationError, RecordingFormatError, RecordingIOError
 from acquisition.pacing import Pacer
 from acquisition.recording import Continuity, Gap, RecordedEvent, SampleClock, StrPath
+from acquisition.source import SourceBase
 
 MAGIC = b"\x89MCAP0\r\n"
 _FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary_start, summary_offset_start, crc
@@ -145,18 +145,26 @@ def read_footer(f: IO[bytes], size: int) -> tuple[int, int, int] | None:
     return size - tail, summary_start, crc
 
 
+def check_mcap_start(p: Path, f: IO[bytes], empty: str = "not a recording") -> int:
+    """Size of the open file ``f`` (``p``) in bytes, after checking that it starts with the
+    MCAP magic; an empty file is a :class:`RecordingFormatError` that ends with ``empty``.
+    """
+    size = f.seek(0, io.SEEK_END)
+    if size == 0:
+        raise RecordingFormatError(f"{p} is empty (0 bytes): {empty}")
+    f.seek(0)
+    if f.read(len(MAGIC)) != MAGIC:
+        raise RecordingFormatError(
+            f"{p} is not an MCAP file (it does not start with the MCAP magic bytes)"
+        )
+    return size
+
+
 def open_recording(path: StrPath) -> RecordingFile:
     """Read the head of a recording; raise :class:`RecordingFormatError` if it is not one."""
     p = Path(path)
     with open_binary(p) as f:
-        size = f.seek(0, io.SEEK_END)
-        if size == 0:
-            raise RecordingFormatError(f"{p} is empty (0 bytes): not a recording")
-        f.seek(0)
-        if f.read(len(MAGIC)) != MAGIC:
-            raise RecordingFormatError(
-                f"{p} is not an MCAP file (it does not start with the MCAP magic bytes)"
-            )
+        size = check_mcap_start(p, f)
         try:
             footer = read_footer(f, size)
             if footer is not None and footer[1] != 0:
@@ -610,7 +618,7 @@ def _reblock(
         yield emit()
 
 
-class ReplaySource:
+class ReplaySource(SourceBase):
     """A recording read back as a :class:`~acquisition.source.Source`.
 
     Parameters
@@ -650,7 +658,8 @@ class ReplaySource:
         if block_size is not None and (isinstance(block_size, bool) or block_size <= 0):
             raise ConfigurationError(f"block_size must be a positive integer, got {block_size!r}")
         self._rec = open_recording(path)
-        stream = self._rec.stream
+        stream = self._stream = self._rec.stream
+        self._metadata = self._rec.run
         for name, value in (("start_s", start_s), ("end_s", end_s)):
             if value is not None and not (math.isfinite(value) and value >= 0):
                 raise ConfigurationError(f"{name} must be a number of seconds >= 0, got {value!r}")
@@ -686,14 +695,6 @@ class ReplaySource:
     @property
     def recording(self) -> RecordingFile:
         return self._rec
-
-    @property
-    def stream(self) -> StreamDescription:
-        return self._rec.stream
-
-    @property
-    def metadata(self) -> RunMetadata:
-        return self._rec.run
 
     @property
     def truncated(self) -> bool:
@@ -754,17 +755,6 @@ class ReplaySource:
             if pacer is not None:
                 pacer.wait_until_sample(first + data.shape[1] - origin)
             yield Block(data=data, first_sample=first, start_time_ns=clock(first), sequence=seq)
-
-    def __enter__(self) -> ReplaySource:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        return None
 
 
 # --- inspect -------------------------------------------------------------------------------------

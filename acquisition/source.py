@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from types import TracebackType
-from typing import Protocol, runtime_checkable
+from typing import Protocol, Self, runtime_checkable
 
 from acquisition.contracts import Block, RunMetadata, StreamDescription
 
@@ -36,3 +36,32 @@ class Source(Protocol):
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None: ...
+
+
+class SourceBase:
+    """What the sources here share: ``stream`` and ``metadata`` over ``_stream`` and
+    ``_metadata`` (set by the subclass's ``__init__``), and a context manager with nothing to
+    release (``__exit__`` lets exceptions through). Subclasses define ``blocks()``.
+    """
+
+    _stream: StreamDescription
+    _metadata: RunMetadata
+
+    @property
+    def stream(self) -> StreamDescription:
+        return self._stream
+
+    @property
+    def metadata(self) -> RunMetadata:
+        return self._metadata
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        return None

@@ -28,7 +28,6 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from importlib import metadata as _metadata
-from types import TracebackType
 
 import numpy as np
 from numba import njit
@@ -46,6 +45,7 @@ from acquisition.contracts import (
 from acquisition.errors import ConfigurationError
 from acquisition.faults import FAULTS, FaultParams, Modulation, build_modulation, check_fault
 from acquisition.pacing import Pacer
+from acquisition.source import SourceBase
 from acquisition.transfer import (
     TransferParams,
     channel_dof,
@@ -552,7 +552,7 @@ def _software_version() -> str:
         return "unknown"
 
 
-class SyntheticNI9234:
+class SyntheticNI9234(SourceBase):
     """A synthetic NI-9234 card on the seed bench: a :class:`~acquisition.source.Source`.
 
     Parameters
@@ -641,30 +641,11 @@ class SyntheticNI9234:
         self.late_blocks = 0
         self.max_lateness_s = 0.0
 
-    # --- Source interface --------------------------------------------------------------------
-    @property
-    def stream(self) -> StreamDescription:
-        return self._stream
-
-    @property
-    def metadata(self) -> RunMetadata:
-        return self._metadata
-
+    # --- Source interface (stream, metadata and the context manager: SourceBase) -------------
     @property
     def n_samples(self) -> int:
         """Total number of samples the stream has."""
         return self._plan.n_samples
-
-    def __enter__(self) -> SyntheticNI9234:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        return None
 
     def blocks(self) -> Iterator[Block]:
         """Yield the stream as consecutive blocks of ``block_size`` samples (last may be short)."""

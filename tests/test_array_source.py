@@ -39,3 +39,11 @@ def test_realtime_pacing_takes_the_signal_duration() -> None:
     elapsed = time.monotonic() - t0
     assert n == 2048
     assert elapsed >= 0.25 - 0.01  # never faster than real time
+
+
+def test_leaving_the_source_lets_errors_through() -> None:
+    # SourceBase.__exit__ returns None: an error inside ``with`` is never swallowed
+    src = ArraySource(np.zeros((2, 10)), STREAM)
+    with pytest.raises(KeyError, match="inside"), src as entered:
+        assert entered is src
+        raise KeyError("inside")
