@@ -20,9 +20,7 @@ Output goes to a temporary file beside the target, renamed when complete.
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
 import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -33,8 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from acquisition.contracts import Block, StreamDescription
-from acquisition.errors import ConfigurationError, RecordingFormatError, RecordingIOError
-from acquisition.recording import StrPath
+from acquisition.errors import RecordingFormatError
+from acquisition.files import StrPath, check_output, file_format, replacing
 from acquisition.replay import ReplaySource, inspect
 
 FORMATS: tuple[str, ...] = ("csv", "parquet", "npz")
@@ -69,13 +67,7 @@ class ExportSummary:
 
 def format_of(path: StrPath, fmt: str | None = None) -> str:
     """The export format: ``fmt`` or the suffix of ``path``."""
-    name = fmt if fmt is not None else Path(path).suffix.lstrip(".").lower()
-    if name not in FORMATS:
-        raise ConfigurationError(
-            f"export format must be one of {', '.join(FORMATS)} (from the output suffix or "
-            f"--format), got {name or Path(path).name!r}"
-        )
-    return name
+    return file_format(path, fmt, FORMATS, "export")
 
 
 def export(
@@ -96,30 +88,20 @@ def export(
     RecordingFormatError
         The recording is damaged, or has gaps in the range and the format is ``npz``.
     RecordingIOError
-        ``output`` exists (without ``overwrite``) or cannot be written.
+        ``output`` exists (without ``overwrite``), is a directory or the recording itself, or
+        cannot be written.
     """
     kind = format_of(output, fmt)
-    out = Path(output)
-    if out.exists() and not overwrite:
-        raise RecordingIOError(f"{out} exists; choose another name or overwrite it (--force)")
+    out = check_output(output, overwrite=overwrite, inputs=(recording,))
     src = ReplaySource(recording, start_s=start_s, end_s=end_s)
     stream = src.stream
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.exporting")
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as fh:
-            if kind == "csv":
-                n, first, last = _csv(src, fh)
-            elif kind == "parquet":
-                n, first, last = _parquet(src, fh, recording)
-            else:
-                n, first, last = _npz(src, fh, recording)
-        os.replace(tmp, out)
-    except OSError as exc:
-        raise RecordingIOError(f"cannot write {out}: {exc.strerror or exc}") from None
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
+    with replacing(out, "exporting") as tmp, open(tmp, "wb") as fh:
+        if kind == "csv":
+            n, first, last = _csv(src, fh)
+        elif kind == "parquet":
+            n, first, last = _parquet(src, fh, recording)
+        else:
+            n, first, last = _npz(src, fh, recording)
     return ExportSummary(
         path=out,
         format=kind,

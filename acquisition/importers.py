@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import struct
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,8 +50,10 @@ from acquisition.contracts import (
     StreamDescription,
     make_block,
 )
-from acquisition.errors import ConfigurationError, RecordingFormatError
-from acquisition.recording import RecordingSummary, StrPath, record, software_version
+from acquisition.errors import ConfigurationError, RecordingFormatError, RecordingIOError
+from acquisition.files import StrPath, check_output, file_format, replacing
+from acquisition.recording import RecordingSummary, record, software_version
+from acquisition.source import SourceBase
 from models.geometry import GearPair, OperatingPoint
 
 IMPORT_FORMATS: tuple[str, ...] = ("tdms", "csv", "wav", "npy", "npz")
@@ -85,13 +88,8 @@ class ImportedTable:
 
 
 def format_of(path: StrPath, fmt: str | None = None) -> str:
-    name = fmt if fmt is not None else Path(path).suffix.lstrip(".").lower()
-    if name not in IMPORT_FORMATS:
-        raise ConfigurationError(
-            f"import format must be one of {', '.join(IMPORT_FORMATS)} (from the file suffix "
-            f"or --format), got {name or Path(path).name!r}"
-        )
-    return name
+    """The import format: ``fmt`` or the suffix of ``path``."""
+    return file_format(path, fmt, IMPORT_FORMATS, "import")
 
 
 def _unit_factor(unit: str, sensitivity_mv_per_g: float | None, channel: str) -> float:
@@ -245,7 +243,7 @@ def read_wav(path: Path) -> ImportedTable:
 
     try:
         fs, arr = wavfile.read(path, mmap=True)
-    except (ValueError, EOFError) as exc:
+    except (ValueError, EOFError, struct.error) as exc:
         raise RecordingFormatError(f"{path} is not a readable WAV file: {exc}") from None
     arr2 = arr[:, None] if arr.ndim == 1 else arr
     if np.issubdtype(arr2.dtype, np.integer):
@@ -322,6 +320,8 @@ def read_table(path: StrPath, fmt: str | None = None, **options: Any) -> Importe
     """Read ``path`` with the reader of its format (options: ``group``, ``time_column``)."""
     p = Path(path)
     kind = format_of(p, fmt)
+    if p.is_dir():
+        raise RecordingIOError(f"{p} is a directory, not a {kind} file")
     if not p.is_file():
         raise FileNotFoundError(2, "No such file or directory", str(p))
     allowed = {"tdms": ("group",), "csv": ("time_column",)}.get(kind, ())
@@ -344,7 +344,7 @@ def read_table(path: StrPath, fmt: str | None = None, **options: Any) -> Importe
 # --- the import ---------------------------------------------------------------------------------
 
 
-class TableSource:
+class TableSource(SourceBase):
     """A :class:`~acquisition.source.Source` over an :class:`ImportedTable` (SI conversion)."""
 
     def __init__(
@@ -364,14 +364,6 @@ class TableSource:
         self._columns = list(columns)
         self._block_size = block_size
 
-    @property
-    def stream(self) -> StreamDescription:
-        return self._stream
-
-    @property
-    def metadata(self) -> RunMetadata:
-        return self._metadata
-
     def blocks(self) -> Iterator[Block]:
         n = self._table.n_samples
         step = max(self._block_size, 64 * 1024 // self._block_size * self._block_size)
@@ -385,12 +377,6 @@ class TableSource:
                 part = chunk[:, a : a + self._block_size]
                 yield make_block(self._stream, part, lo + a, seq)
                 seq += 1
-
-    def __enter__(self) -> TableSource:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
 
 
 def _direction(name: str) -> Direction:
@@ -452,6 +438,7 @@ def import_file(
     """
     src_path = Path(path)
     kind = format_of(src_path, fmt)
+    out = check_output(output, overwrite=overwrite, inputs=(src_path,))
     table = read_table(src_path, kind, group=group, time_column=time_column)
     if table.n_samples == 0:
         raise RecordingFormatError(f"{src_path} holds no samples")
@@ -546,4 +533,12 @@ def import_file(
         source=f"import:{kind}:{src_path.name}",
     )
     source = TableSource(table, stream, metadata, factors, columns, block_size=block_size)
-    return record(source, output, overwrite=overwrite)
+    # written beside OUT and renamed when complete: a bad sample half-way, or a failed write,
+    # leaves no partial OUT and keeps the file --force would have replaced
+    with replacing(out, "importing") as tmp:
+        try:
+            summary = record(source, tmp, overwrite=True)
+        except RecordingIOError as exc:  # it names the temporary file, which goes away
+            what = str(exc).split("; ")[0]
+            raise RecordingIOError(f"cannot write {out} ({what}); nothing was written") from None
+    return dataclasses.replace(summary, path=out)

@@ -13,9 +13,7 @@ recovery never leaves a half-written ``OUT``.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import os
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
@@ -27,12 +25,13 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from acquisition import mcap_schema as ms
-from acquisition.errors import RecordingFormatError, RecordingIOError
-from acquisition.recording import Continuity, Gap, StrPath, end_record
+from acquisition.errors import RecordingFormatError
+from acquisition.files import StrPath, check_output, replacing
+from acquisition.recording import Continuity, Gap, end_record
 from acquisition.replay import (
     DAMAGE_ERRORS,
-    MAGIC,
     MESSAGE_HEAD,
+    check_mcap_start,
     decompress_chunk,
     iter_chunk_records,
     open_binary,
@@ -179,37 +178,20 @@ def recover(source: StrPath, output: StrPath, *, overwrite: bool = False) -> Rec
     RecordingFormatError
         ``source`` is empty, not MCAP, or holds no readable message.
     RecordingIOError
-        ``output`` exists (without ``overwrite``), is ``source``, or cannot be written.
+        ``output`` exists (without ``overwrite``), is ``source`` or a directory, or cannot be
+        written.
     """
-    src, out = Path(source), Path(output)
-    if out.exists() and out.resolve() == src.resolve():
-        raise RecordingIOError(f"output {out} is the input file; write the recovery elsewhere")
-    if out.exists() and not overwrite:
-        raise RecordingIOError(f"{out} exists; choose another name or overwrite it (--force)")
+    src = Path(source)
+    out = check_output(output, overwrite=overwrite, inputs=(src,))
     with open_binary(src) as f:
-        size = f.seek(0, os.SEEK_END)
-        if size == 0:
-            raise RecordingFormatError(f"{src} is empty (0 bytes): nothing to recover")
-        f.seek(0)
-        if f.read(len(MAGIC)) != MAGIC:
-            raise RecordingFormatError(
-                f"{src} is not an MCAP file (it does not start with the MCAP magic bytes)"
-            )
+        size = check_mcap_start(src, f, empty="nothing to recover")
         had_footer = read_footer(f, size) is not None
         f.seek(0)
-        tmp = out.with_name(f".{out.name}.{os.getpid()}.recovering")
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
+        with replacing(out, "recovering") as tmp:
             with open(tmp, "wb") as fo:
                 report = _copy(src, f, size, fo, had_footer)
             if report.n_messages == 0:
                 raise RecordingFormatError(f"{src}: no message could be recovered ({report.stop})")
-            os.replace(tmp, out)
-        except OSError as exc:
-            raise RecordingIOError(f"cannot write {out}: {exc.strerror or exc}") from None
-        finally:
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
     return dataclasses.replace(report, output=out, output_bytes=out.stat().st_size)
 
 

@@ -362,3 +362,58 @@ def test_rerun_mcap_tools_accept_recordings_and_recoveries(
     rc, _, err = run(capsys, "recover", cut, tmp_path / "fixed.mcap")
     assert rc == 0, err
     assert check(tmp_path / "fixed.mcap").returncode == 0
+
+
+# --- outputs: refused before any work, never a partial file, never an input destroyed ---------
+
+
+def test_outputs_that_would_lose_data_are_refused(
+    recorded: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rec = tmp_path / "rec.mcap"
+    rec.write_bytes(recorded.read_bytes())
+    before = rec.read_bytes()
+    folder = tmp_path / "folder.csv"
+    folder.mkdir()
+    cases = [
+        (("export", rec, "-o", rec, "--format", "csv", "--force"), "is the input file"),
+        (("recover", rec, rec, "--force"), "is the input file"),
+        (("export", rec, "-o", folder, "--force"), "is a directory"),
+        (("recover", rec, folder, "--force"), "is a directory"),
+        (("record", "--duration", "0.25", "-o", folder, "--force"), "it is a directory"),
+        (("export", rec, "-o", tmp_path / "x.csv", "--format", "parquet"), "contradicts"),
+        (("export", rec, "-o", tmp_path / "x.mcap"), "export format must be one of csv"),
+        (("import", folder, "-o", tmp_path / "i.mcap"), "is a directory, not a csv file"),
+    ]
+    for args, message in cases:
+        rc, _, err = run(capsys, *args)
+        assert message in one_line_error(rc, err, str(args[0])), args
+    assert rec.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder.csv", "rec.mcap"]
+
+
+def test_a_failed_import_leaves_no_partial_output_and_keeps_the_old_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    good, bad = tmp_path / "good.csv", tmp_path / "bad.csv"
+    t = np.arange(70_000) / 1000.0
+    pd.DataFrame({"time_s": t, "a": np.sin(t)}).to_csv(good, index=False)
+    values = np.sin(t)
+    # after the first 65536-sample read: 64 blocks are already recorded when the import fails
+    values[68_000] = np.nan
+    pd.DataFrame({"time_s": t, "a": values}).to_csv(bad, index=False)
+    out = tmp_path / "out.mcap"
+    rc, _, err = run(capsys, "import", bad, "-o", out)
+    assert "sample 68000 is not a finite number" in one_line_error(rc, err, "import")
+    assert not out.exists()
+    rc, _, err = run(capsys, "import", good, "-o", out)
+    assert rc == 0, err
+    kept = out.read_bytes()
+    rc, _, err = run(capsys, "import", bad, "-o", out, "--force")
+    assert "not a finite number" in one_line_error(rc, err, "import")
+    assert out.read_bytes() == kept  # --force replaces only with a complete import
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv", "good.csv", "out.mcap"]
+    torn = tmp_path / "torn.wav"
+    torn.write_bytes(b"RIFF\x00\x00")
+    rc, _, err = run(capsys, "import", torn, "-o", tmp_path / "w.mcap")
+    assert "is not a readable WAV file" in one_line_error(rc, err, "import")
