@@ -20,11 +20,11 @@ import contextlib
 import datetime as dt
 import functools
 import math
-import os
 import signal
 import socket
 import threading
 import time
+import types
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -42,9 +42,8 @@ from numpy.typing import NDArray
 from acquisition import mcap_schema as ms
 from acquisition.contracts import Block, RunMetadata, StreamDescription
 from acquisition.errors import ConfigurationError, RecordingIOError
+from acquisition.files import StrPath
 from acquisition.source import Source
-
-StrPath = str | os.PathLike[str]
 
 
 def software_version(dist: str = "gearbench") -> str:
@@ -170,10 +169,11 @@ def _block_rms_peak(data: NDArray[np.float32], out: NDArray[np.float32]) -> None
 
 
 class _ReusedZstd:
-    """Stands in for the ``zstandard`` module inside ``mcap.writer``, which only calls
-    ``zstandard.compress(chunk)``: the same bytes, from one ``ZstdCompressor`` per thread
-    instead of a new one per chunk (zstandard's docs advise reusing a compressor in a loop; a
-    new context costs ~20 us of the ~100 us a 64 KiB chunk takes). Identical output is tested.
+    """Stands in for the ``zstandard`` module inside :func:`chunk_writer_class`'s chunk
+    finalizer, which only calls ``zstandard.compress(chunk)``: the same bytes, from one
+    ``ZstdCompressor`` per thread instead of a new one per chunk (zstandard's docs advise
+    reusing a compressor in a loop; a new context costs ~20 us of the ~100 us a 64 KiB chunk
+    takes). Identical output is tested.
     """
 
     def __init__(self) -> None:
@@ -188,11 +188,34 @@ class _ReusedZstd:
         return bytes(comp.compress(data))
 
 
-def _reuse_zstd_in_mcap_writer() -> None:
+@functools.cache
+def chunk_writer_class() -> type[Writer]:
+    """``mcap.writer.Writer`` whose chunks are compressed by :class:`_ReusedZstd`.
+
+    Only the writers the :class:`Recorder` makes use it: the subclass gets a copy of mcap's
+    private chunk finalizer that looks ``zstandard`` up in its own globals (mcap's, with the
+    stand-in); ``mcap.writer`` itself and every other writer are left alone. When mcap's
+    writer does not look as expected (another version), this is the plain ``Writer``.
+    """
     import mcap.writer
 
-    if getattr(mcap.writer, "zstandard", None) is zstandard:
-        setattr(mcap.writer, "zstandard", _ReusedZstd())  # noqa: B010
+    finalize = getattr(Writer, "_Writer__finalize_chunk", None)
+    if (
+        not isinstance(finalize, types.FunctionType)
+        or finalize.__globals__ is not vars(mcap.writer)
+        or getattr(mcap.writer, "zstandard", None) is not zstandard
+        or "zstandard" not in finalize.__code__.co_names
+    ):
+        return Writer
+    own_globals = {**finalize.__globals__, "zstandard": _ReusedZstd()}
+    patched = types.FunctionType(
+        finalize.__code__,
+        own_globals,
+        finalize.__name__,
+        finalize.__defaults__,
+        finalize.__closure__,
+    )
+    return type("ChunkWriter", (Writer,), {"_Writer__finalize_chunk": patched})
 
 
 @functools.cache
@@ -313,6 +336,8 @@ class Recorder:
         self._last_flush = time.monotonic()
         self._closed = False
         self._failed: OSError | None = None
+        if self.path.is_dir():
+            raise RecordingIOError(f"cannot create recording {self.path}: it is a directory")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -334,8 +359,9 @@ class Recorder:
 
     # --- writing ----------------------------------------------------------------------------
     def _start(self, attachments: Mapping[str, bytes]) -> None:
-        _reuse_zstd_in_mcap_writer()
-        w = Writer(self._file, chunk_size=self._chunk_size, compression=CompressionType.ZSTD)
+        w = chunk_writer_class()(
+            self._file, chunk_size=self._chunk_size, compression=CompressionType.ZSTD
+        )
         self._writer = w
         version_ = software_version()
         w.start(profile=ms.PROFILE, library=f"gearbench {version_}")

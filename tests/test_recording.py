@@ -57,6 +57,9 @@ META = RunMetadata(
 )
 
 
+STREAM_1 = StreamDescription(fs_hz=FS, channels=(ChannelInfo("a"),))
+
+
 def bits(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float32).view(np.uint32)
 
@@ -353,6 +356,40 @@ def test_reused_zstd_context_gives_zstandard_compress_bytes(rng: np.random.Gener
         assert shim.compress(payload) == zstandard.compress(payload)
         assert shim.compress(payload, 1) == zstandard.compress(payload, 1)
         assert zstandard.decompress(shim.compress(payload), max_output_size=n + 1) == payload
+
+
+def test_recorder_chunk_writer_gives_mcap_writer_bytes_and_leaves_mcap_alone(
+    tmp_path: Path, rng: np.random.Generator
+) -> None:
+    import io
+
+    import mcap.writer
+    import zstandard
+    from mcap.writer import CompressionType, Writer
+
+    from acquisition.recording import chunk_writer_class
+
+    fast = chunk_writer_class()
+    assert fast is not Writer  # the mcap version in use gets the reused contexts
+
+    def write(cls: type[Writer]) -> bytes:
+        buf = io.BytesIO()
+        w = cls(buf, chunk_size=1 << 16, compression=CompressionType.ZSTD)
+        w.start()
+        cid = w.register_channel("/x", "raw", 0)
+        for i in range(200):  # ~12 chunks of noisy float32
+            payload = rng.standard_normal(1024).astype(np.float32).tobytes()
+            w.add_message(cid, log_time=i, publish_time=i, data=payload)
+        w.finish()
+        return buf.getvalue()
+
+    state = rng.bit_generator.state
+    plain = write(Writer)
+    rng.bit_generator.state = state
+    assert write(fast) == plain  # byte for byte: same chunks, CRCs, indexes, summary
+    # a recording leaves mcap.writer as it was: other writers in the process are not touched
+    record(ArraySource(np.ones((1, 4096), np.float32), STREAM_1), tmp_path / "one.mcap")
+    assert mcap.writer.zstandard is zstandard
 
 
 def test_concurrent_replays_in_threads_agree(rec_path: Path, data: np.ndarray) -> None:
