@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gearbench.cli.acq_options import add_force, add_recording, add_salvage, add_time_range
 from gearbench.cli.output import add_json_flag, print_json
 
 NAME = "export"
@@ -13,7 +14,7 @@ ORDER = 15
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("recording", type=Path, metavar="REC", help="MCAP recording")
+    add_recording(parser)
     parser.add_argument(
         "-o",
         "--output",
@@ -28,38 +29,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="format, when the suffix does not say it",
     )
-    parser.add_argument(
-        "--start",
-        type=float,
-        default=None,
-        metavar="S",
-        help="start of the range (s from the first sample)",
-    )
-    parser.add_argument(
-        "--end",
-        type=float,
-        default=None,
-        metavar="S",
-        help="end of the range (s from the first sample, exclusive)",
-    )
-    parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
-    parser.add_argument(
-        "--salvage",
-        action="store_true",
-        help="export what is readable of a truncated recording (no footer)",
-    )
+    add_time_range(parser)
+    add_force(parser)
+    add_salvage(parser, "export")
     add_json_flag(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     from acquisition.export import export
-    from acquisition.replay import inspect
-    from gearbench.cli.commands.info import truncated_error
+    from gearbench.cli.acq_options import refuse_truncated
 
     if not args.salvage:
-        info = inspect(args.recording)
-        if info.status == "truncated":
-            raise truncated_error(info)
+        refuse_truncated(args.recording)
     summary = export(
         args.recording,
         args.output,

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gearbench.cli.acq_options import add_force, add_start_time
 from gearbench.cli.output import add_json_flag, print_json
 
 NAME = "import"
@@ -86,13 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--module-mm", type=float, default=None, help="gear module (mm)")
     parser.add_argument("--fault", default=None, help="fault scenario label (default unknown)")
     parser.add_argument("--note", default=None, help="operator note")
-    parser.add_argument(
-        "--start-time",
-        default=None,
-        metavar="ISO",
-        help="absolute time of the first sample, ISO 8601 (default the file's, "
-        "else 1970-01-01T00:00:00Z)",
-    )
+    add_start_time(parser, "the file's, else 1970-01-01T00:00:00Z")
     parser.add_argument("--group", default=None, help="TDMS group (default the first with data)")
     parser.add_argument(
         "--time-column", default=None, help="CSV time column (default time_s, time or t if present)"
@@ -104,7 +99,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="samples per recorded block (default 1024)",
     )
-    parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
+    add_force(parser)
     add_json_flag(parser)
 
 
@@ -112,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from acquisition.importers import import_file
-    from gearbench.cli.commands.record import parse_start_time
+    from gearbench.cli.acq_options import parse_start_time
     from models.geometry import GearPair
 
     pair = None

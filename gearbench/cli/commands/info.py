@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import math
-from pathlib import Path
 from typing import Any
 
+from gearbench.cli.acq_options import add_recording
 from gearbench.cli.output import add_json_flag, print_json
 
 NAME = "info"
@@ -16,26 +16,13 @@ ORDER = 11
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("recording", type=Path, metavar="REC", help="MCAP recording")
+    add_recording(parser)
     parser.add_argument(
         "--verify",
         action="store_true",
         help="read and CRC-check every block instead of trusting the summary (slower)",
     )
     add_json_flag(parser)
-
-
-def truncated_error(info: Any) -> Exception:
-    """The one-line error for a recording without footer (the recorder did not finish)."""
-    from acquisition.errors import RecordingFormatError
-
-    scan = info.scan
-    return RecordingFormatError(
-        f"{info.path} is truncated (no footer: the recorder did not finish); "
-        f"{info.n_blocks} blocks ({info.duration_s:.3f} s) are readable in "
-        f"{scan.bytes_read} of {scan.bytes_total} bytes; rewrite it as a valid file with "
-        f"'gearbench recover {info.path} OUT.mcap'"
-    )
 
 
 def _utc(ns: int) -> str:
@@ -112,6 +99,7 @@ def describe(info: Any) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     from acquisition.replay import inspect
+    from gearbench.cli.acq_options import truncated_error
 
     info = inspect(args.recording, verify=args.verify)
     if info.status == "truncated":

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gearbench.cli.acq_options import add_force, add_start_time
 from gearbench.cli.output import add_json_flag, print_json
 
 NAME = "record"
@@ -71,12 +72,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--block-size", type=int, default=1024, metavar="N", help="samples per block (default 1024)"
     )
     parser.add_argument("--note", default=None, help="operator note stored with the run")
-    parser.add_argument(
-        "--start-time",
-        default=None,
-        metavar="ISO",
-        help="absolute time of the first sample, ISO 8601 with zone (default: now)",
-    )
+    add_start_time(parser, "now")
     parser.add_argument(
         "-o",
         "--output",
@@ -85,29 +81,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="OUT.mcap",
         help="output file (default recordings/<UTC time>_<fault>_<rpm>rpm.mcap)",
     )
-    parser.add_argument("--force", action="store_true", help="overwrite an existing output")
+    add_force(parser)
     parser.add_argument(
         "--view", action="store_true", help="show the run live in Rerun while recording"
     )
     add_json_flag(parser)
-
-
-def parse_start_time(text: str | None) -> int | None:
-    """ns since 1970 of an ISO 8601 time with a zone (``2024-05-01T12:00:00.25Z``)."""
-    from gearbench.errors import UsageError
-
-    if text is None:
-        return None
-    try:
-        t = dt.datetime.fromisoformat(text.replace("Z", "+00:00"))
-    except ValueError:
-        raise UsageError(
-            f"--start-time must be ISO 8601 (2024-05-01T12:00:00Z), got {text!r}"
-        ) from None
-    if t.tzinfo is None:
-        raise UsageError(f"--start-time needs a time zone (e.g. Z or +02:00), got {text!r}")
-    delta = t - dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
-    return (delta.days * 86400 + delta.seconds) * 10**9 + delta.microseconds * 1000
 
 
 def default_output(fault: str, rpm: float, now: dt.datetime | None = None) -> Path:
@@ -119,6 +97,7 @@ def default_output(fault: str, rpm: float, now: dt.datetime | None = None) -> Pa
 def run(args: argparse.Namespace) -> int:
     from acquisition.recording import record
     from acquisition.synthetic import SyntheticConfig, SyntheticNI9234
+    from gearbench.cli.acq_options import parse_start_time
     from gearbench.config import dumps_toml
     from gearbench.errors import UsageError
     from models.geometry import OperatingPoint

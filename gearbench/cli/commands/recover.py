@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gearbench.cli.acq_options import add_force
 from gearbench.cli.output import add_json_flag, print_json
 
 NAME = "recover"
@@ -15,7 +16,7 @@ ORDER = 13
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", type=Path, metavar="IN", help="damaged recording")
     parser.add_argument("output", type=Path, metavar="OUT", help="recovered recording to write")
-    parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
+    add_force(parser)
     add_json_flag(parser)
 
 

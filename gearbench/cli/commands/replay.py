@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
+from gearbench.cli.acq_options import add_recording, add_salvage, add_time_range
 from gearbench.cli.output import add_json_flag, print_json
 
 NAME = "replay"
@@ -14,21 +14,8 @@ ORDER = 12
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("recording", type=Path, metavar="REC", help="MCAP recording")
-    parser.add_argument(
-        "--start",
-        type=float,
-        default=None,
-        metavar="S",
-        help="start of the range (s from the first sample)",
-    )
-    parser.add_argument(
-        "--end",
-        type=float,
-        default=None,
-        metavar="S",
-        help="end of the range (s from the first sample, exclusive)",
-    )
+    add_recording(parser)
+    add_time_range(parser)
     parser.add_argument("--realtime", action="store_true", help="pace blocks to the wall clock")
     parser.add_argument(
         "--block-size",
@@ -42,11 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="print one line per block (sequence, time, RMS per channel)",
     )
-    parser.add_argument(
-        "--salvage",
-        action="store_true",
-        help="read a truncated recording (no footer) as far as it goes",
-    )
+    add_salvage(parser, "read")
     add_json_flag(parser)
 
 
@@ -54,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from acquisition.replay import ReplaySource
-    from gearbench.cli.commands.info import truncated_error
+    from gearbench.cli.acq_options import refuse_truncated
     from gearbench.errors import UsageError
 
     if args.blocks and args.json:
@@ -67,9 +50,7 @@ def run(args: argparse.Namespace) -> int:
         realtime=args.realtime,
     )
     if src.truncated and not args.salvage:
-        from acquisition.replay import inspect
-
-        raise truncated_error(inspect(args.recording))
+        refuse_truncated(args.recording)
     stream = src.stream
     n_ch = stream.n_channels
     sum_sq = np.zeros(n_ch)
