@@ -96,3 +96,21 @@ def test_report_without_a_score_still_renders() -> None:
     )
     assert "Model vs measurement" not in text and "overall:" not in text
     assert text.count("<img ") == 1 and "speed (rpm)" in text
+
+
+def test_condition_metrics_name_their_units(job: JobResult) -> None:
+    import pandas as pd
+
+    text = job.files["html"].read_text(encoding="utf-8")
+    table = text[text.index("<h2>Condition metrics</h2>") :]
+    table = table[: table.index("</table>")]
+    assert "<th>metric</th><th>unit</th>" in table
+    rows = dict(re.findall(r"<tr><td>([^<]+)</td><td>([^<]*)</td>", table))
+    # the units are those of the measured feature table written beside the report
+    feats = pd.read_parquet(job.files["features_parquet"])
+    measured = feats[feats["source"] == "measured"].drop_duplicates("feature")
+    units = dict(zip(measured["feature"], measured["unit"], strict=True))
+    in_table = [n for n in rows if n in units]
+    assert len(in_table) > 20  # the table is made of feature-table metrics
+    assert all(rows[n] == units[n] for n in in_table)
+    assert rows["velocity_rms"] == "m/s" and rows["accel_kurtosis"] == "1"

@@ -249,12 +249,26 @@ def _score_table(data: ReportData) -> str:
     return f'<table class="scores">{head}{"".join(rows)}</table>'
 
 
-def _metrics_table(cm: dict[str, dict[str, float]]) -> str:
+def _feature_units(data: ReportData) -> dict[str, str]:
+    """Feature name -> unit, from the measured feature table (empty without one)."""
+    f = data.features
+    if f is None or not {"feature", "unit"} <= set(f.columns):
+        return {}
+    if "source" in f.columns:
+        f = f[f["source"] == "measured"]
+    return {str(k): str(v) for k, v in zip(f["feature"], f["unit"], strict=True)}
+
+
+def _metrics_table(cm: dict[str, dict[str, float]], units: dict[str, str]) -> str:
     names = sorted({k for d in cm.values() for k in d})
     chans = list(cm)
-    head = "<tr><th>metric</th>" + "".join(f"<th>{html.escape(c)}</th>" for c in chans) + "</tr>"
+    head = (
+        "<tr><th>metric</th><th>unit</th>"
+        + "".join(f"<th>{html.escape(c)}</th>" for c in chans)
+        + "</tr>"
+    )
     rows = "".join(
-        f"<tr><td>{html.escape(n)}</td>"
+        f"<tr><td>{html.escape(n)}</td><td>{html.escape(units.get(n, ''))}</td>"
         + "".join(f'<td class="num">{_fmt(cm[c].get(n, math.nan))}</td>' for c in chans)
         + "</tr>"
         for n in names
@@ -327,7 +341,12 @@ def render_html(data: ReportData) -> str:
     if data.calibration:
         parts.append("<h2>Calibration</h2>" + _calibration_html(data.calibration))
     if data.condition_metrics:
-        parts.append("<h2>Condition metrics</h2>" + _metrics_table(data.condition_metrics))
+        parts.append(
+            "<h2>Condition metrics</h2>"
+            + _metrics_table(data.condition_metrics, _feature_units(data))
+            + '<p class="small">Units as in the feature table (SI; 1: dimensionless); '
+            "names with a unit in brackets are converted for reading.</p>"
+        )
     if data.warnings:
         items = "".join(f"<li>{html.escape(w)}</li>" for w in data.warnings)
         parts.append(f"<h2>Warnings</h2><ul>{items}</ul>")
