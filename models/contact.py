@@ -292,8 +292,9 @@ def hertz_stiffness(pair: GearPair, radius: str = "pitch_radii") -> float:
 # integrals of F_p, F_t, F_r, F_total (exact time means, free of output-sampling aliasing),
 # and of sum |F_f,i| and sum F_i (the load-weighted mean friction coefficient)
 N_STATE = 22
-# per-evaluation summary: F_drive_sum, F_back_sum, F_t, F_r, n_loaded, T_drive, n_back_loaded
-N_SUM = 7
+# per-evaluation summary: F_drive_sum, F_back_sum, F_t, F_r, n_loaded, T_drive, n_back_loaded,
+# elastic energy stored in the pairs of the window
+N_SUM = 8
 
 
 @njit(cache=True)
@@ -377,54 +378,6 @@ def _next_event(u: float, p: NDArray[np.float64]) -> float:
 
 
 @njit(cache=True)
-def _drive_pen(
-    delta: float,
-    i: int,
-    ep: NDArray[np.float64],
-    eg: NDArray[np.float64],
-    npe: int,
-    nge: int,
-) -> float:
-    """Penetration of drive pair i (m) at the drive deflection ``delta``, pitch errors added."""
-    pen = delta
-    if npe > 0:
-        pen += ep[i % npe]
-    if nge > 0:
-        pen -= eg[i % nge]
-    return pen
-
-
-@njit(cache=True)
-def _back_pen(
-    pen0: float,
-    i: int,
-    ep: NDArray[np.float64],
-    eg: NDArray[np.float64],
-    npe: int,
-    nge: int,
-) -> float:
-    """Penetration of back pair i (pinion tooth i, gear tooth i + 1) at the error-free ``pen0``."""
-    pen = pen0
-    if npe > 0:
-        pen -= ep[i % npe]
-    if nge > 0:
-        pen += eg[(i + 1) % nge]
-    return pen
-
-
-@njit(cache=True)
-def _back_deflection(z: NDArray[np.float64], p: NDArray[np.float64]) -> tuple[float, float]:
-    """Error-free back-flank penetration pen'_0 (m) and its rate (m/s)."""
-    nbx = p[P_SIN2]
-    nby = -p[P_COS2]
-    dxy = (z[0] - z[3]) * nbx + (z[1] - z[4]) * nby
-    dxy_dot = (z[6] - z[9]) * nbx + (z[7] - z[10]) * nby
-    pen0 = dxy - p[P_RBP] * z[2] + p[P_RBG] * z[5] - p[P_JBN]
-    pen0_dot = dxy_dot - p[P_RBP] * z[8] + p[P_RBG] * z[11]
-    return pen0, pen0_dot
-
-
-@njit(cache=True)
 def _eval(
     t: float,
     z: NDArray[np.float64],
@@ -469,15 +422,21 @@ def _eval(
     d_damp = 0.0
     d_fric = 0.0
     f_abs = 0.0
+    e_el = 0.0
     for r in range(pair_f.shape[0]):
         pair_f[r] = 0.0
     delta = z[1] + rbp * z[2] - z[4] - rbg * z[5]
     delta_dot = z[7] + rbp * z[8] - z[10] - rbg * z[11]
     for i in range(win[0], win[1] + 1):
-        pen = _drive_pen(delta, i, ep, eg, npe, nge)
+        pen = delta
+        if npe > 0:
+            pen += ep[i % npe]
+        if nge > 0:
+            pen -= eg[i % nge]
         if pen <= 0.0:
             continue
-        fe, _ = _elastic(pen, p)
+        fe, ee = _elastic(pen, p)
+        e_el += ee
         c = _step(pen, 0.0, 0.0, dmax, cmax)
         fn = fe + c * delta_dot
         if fn <= 0.0:
@@ -506,13 +465,21 @@ def _eval(
         nbx = s2
         nby = -c2
         # back line: T1' = O1 + r_bp (cos 2a, sin 2a); sliding direction t_b = (cos 2a, sin 2a)
-        pen0, pen0_dot = _back_deflection(z, p)
+        dxy = (z[0] - z[3]) * nbx + (z[1] - z[4]) * nby
+        dxy_dot = (z[6] - z[9]) * nbx + (z[7] - z[10]) * nby
+        pen0 = dxy - rbp * z[2] + rbg * z[5] - p[P_JBN]
+        pen0_dot = dxy_dot - rbp * z[8] + rbg * z[11]
         cpt = 2.0 * p[P_SP] + 0.5 * pb
         for i in range(win[2], win[3] + 1):
-            pen = _back_pen(pen0, i, ep, eg, npe, nge)
+            pen = pen0
+            if npe > 0:
+                pen -= ep[i % npe]
+            if nge > 0:
+                pen += eg[(i + 1) % nge]
             if pen <= 0.0:
                 continue
-            fe, _ = _elastic(pen, p)
+            fe, ee = _elastic(pen, p)
+            e_el += ee
             c = _step(pen, 0.0, 0.0, dmax, cmax)
             fn = fe + c * pen0_dot
             if fn <= 0.0:
@@ -590,34 +557,24 @@ def _eval(
     summ[4] = n_loaded + n_back
     summ[5] = t_drive
     summ[6] = n_back
+    summ[7] = e_el
 
 
 @njit(cache=True)
 def _contact_energy(
+    t: float,
     z: NDArray[np.float64],
     p: NDArray[np.float64],
     ep: NDArray[np.float64],
     eg: NDArray[np.float64],
     win: NDArray[np.int64],
+    scratch: NDArray[np.float64],
+    summ: NDArray[np.float64],
+    pair_f: NDArray[np.float64],
 ) -> float:
-    """Elastic energy stored in the pairs of ``win`` (J)."""
-    rbp = p[P_RBP]
-    rbg = p[P_RBG]
-    npe = int(p[P_NPE])
-    nge = int(p[P_NGE])
-    e = 0.0
-    delta = z[1] + rbp * z[2] - z[4] - rbg * z[5]
-    for i in range(win[0], win[1] + 1):
-        pen = _drive_pen(delta, i, ep, eg, npe, nge)
-        if pen > 0.0:
-            e += _elastic(pen, p)[1]
-    if win[3] >= win[2]:
-        pen0, _ = _back_deflection(z, p)
-        for i in range(win[2], win[3] + 1):
-            pen = _back_pen(pen0, i, ep, eg, npe, nge)
-            if pen > 0.0:
-                e += _elastic(pen, p)[1]
-    return e
+    """Elastic energy stored in the pairs of ``win`` (J), from :func:`_eval` (scratch space)."""
+    _eval(t, z, p, ep, eg, win, scratch, summ, pair_f)
+    return summ[7]
 
 
 @njit(cache=True)
@@ -706,7 +663,9 @@ def _integrate(
             u_mid = rbp * (wp0 * (t + 0.5 * h) + z[2] + 0.5 * h * (0.0 if kinematic else z[8]))
             _set_window(u_mid, p, win)
             if win[0] != prev[0] or win[1] != prev[1] or win[2] != prev[2] or win[3] != prev[3]:
-                stats[0] += _contact_energy(z, p, ep, eg, win) - _contact_energy(z, p, ep, eg, prev)
+                stats[0] += _contact_energy(t, z, p, ep, eg, win, k2, summ, pf) - _contact_energy(
+                    t, z, p, ep, eg, prev, k2, summ, pf
+                )
                 prev[:] = win
             _eval(t, z, p, ep, eg, win, k1, summ, pf)
             # bookkeeping at the step start (left-point rule)
