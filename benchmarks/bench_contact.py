@@ -24,6 +24,7 @@ from models.contact import (
     P_PB,
     P_RBP,
     P_WP,
+    ContactParams,
     _eval,
     _resolve,
     _window,
@@ -36,8 +37,6 @@ from models.response import Response
 def solve_ivp_baseline(span_s: float) -> tuple[float, np.ndarray]:
     """The same right-hand side under scipy's RK45 (rtol 1e-6), pair set from the current roll."""
     from scipy.integrate import solve_ivp
-
-    from models.contact import ContactParams
 
     pair, op = GearPair(), OperatingPoint()
     res = _resolve(pair, op, ContactParams())
@@ -81,12 +80,27 @@ def comparison() -> None:
     start = 0.5
     lm = lumped.window(start, None).mesh_force_summary()
     cm = mean_forces(contact, start)
+    # the contact model with the lumped preset's friction law: Coulomb, f = 0.05 (v_d 2 mm/s)
+    coulomb = ContactParams(
+        mu_static=0.05, mu_dynamic=0.05, stiction_velocity_m_s=1e-3, friction_velocity_m_s=2e-3
+    )
+    cc = mean_forces(simulate_contact(pair, op, coulomb, duration_s=1.0, out_step_s=1e-5), start)
     print("\nSeed operating point, 800 rpm, 165 N m, steady window 0.5..1 s")
-    print(f"{'quantity':<34s} {'lumped':>10s} {'contact':>10s} {'ratio-1 %':>10s}")
-    for k in ("tangential_mean", "radial_mean", "total_mean", "normal_mean"):
+    print(
+        f"{'quantity':<34s} {'lumped':>10s} {'contact':>10s} {'ratio-1 %':>10s} "
+        f"{'contact f=0.05':>15s}"
+    )
+    alpha = pair.pressure_angle_rad
+    for m in (lm, cm, cc):
+        # net friction force on the gear along +x: the x component of F_t t + F_r r
+        m["friction_mean"] = m["radial_mean"] * math.cos(alpha) - m["tangential_mean"] * math.sin(
+            alpha
+        )
+    for k in ("tangential_mean", "radial_mean", "total_mean", "normal_mean", "friction_mean"):
+        ratio = f"{100 * (cm[k] / lm[k] - 1):10.2f}" if k != "friction_mean" else f"{'':10s}"
         print(
-            f"{'mean ' + k[:-5] + ' force (N)':<34s} {lm[k]:10.2f} {cm[k]:10.2f} "
-            f"{100 * (cm[k] / lm[k] - 1):10.2f}"
+            f"{'mean ' + k[:-5] + ' force (N)':<34s} {lm[k]:10.2f} {cm[k]:10.2f} {ratio} "
+            f"{cc[k]:15.2f}"
         )
     for name, r in (("lumped", lumped), ("contact", contact)):
         w = r.window(start, None)

@@ -325,8 +325,10 @@ def test_mean_forces_match_lumped_model() -> None:
     # Acceptance (the seed's "within 1 %"): normal, tangential and total mean forces.
     for k in ("normal_mean", "tangential_mean", "total_mean"):
         assert abs(contact[k] / lumped[k] - 1) < 0.01, k
-    # F_r carries the net friction force, which differs between the models (f = 0.05 in the
-    # lumped preset, mu_d = 0.1 and dynamic load sharing here): 3 % (measured -2.3 %).
+    # F_r carries the net friction force on the gear, F_f cos a, which differs between the
+    # models: +2 N in the lumped preset (f = 0.05, nominal slip direction), -20 N here (mu_d =
+    # 0.1, stiction near the pitch point, and the x vibration moves the slip reversal; see
+    # docs/contact.md): 3 % (measured -2.74 %).
     assert abs(contact["radial_mean"] / lumped["radial_mean"] - 1) < 0.03
 
 

@@ -138,6 +138,17 @@ def test_mean_forces_equal_the_bearing_reactions_steady_state(
     assert_allclose(sup["gear_r"], m["radial_mean"], atol=tol)
     assert_allclose(sup["pinion_t"], -m["tangential_mean"], atol=tol)
     assert_allclose(sup["pinion_r"], -m["radial_mean"], atol=tol)
+    # A second, power-based answer for F_t: the gear's torque balance T_g = <sum_j F_j
+    # (r_bg - lambda_j f X_gj)> and r_g sin a = X_g at the pitch point give
+    # <F_t> r_g - T_g = <sum_j f F_j |s_j - s_P|>, and the sliding loss is
+    # T_p W_p - T_g W_g = (W_p + W_g) <sum_j f F_j |s_j - s_P|> (section 2 of docs/model.md), so
+    # <F_t> = T_g / r_g + (T_p W_p - T_g W_g) / ((W_p + W_g) r_g).
+    w_p = OP.omega_pinion_rad_s
+    w_g = w_p * pair.teeth_pinion / pair.teeth_gear
+    r_g = pair.pitch_radius_gear_m
+    loss = ss.input_torque_nm * w_p - OP.load_torque_nm * w_g
+    ft_power = OP.load_torque_nm / r_g + loss / ((w_p + w_g) * r_g)
+    assert_allclose(m["tangential_mean"], ft_power, atol=tol)
 
 
 def test_mean_forces_equal_the_bearing_reactions_time_response() -> None:
