@@ -38,12 +38,16 @@ def file_format(path: StrPath, fmt: str | None, formats: Iterable[str], what: st
 
 
 def check_output(output: StrPath, *, overwrite: bool, inputs: Iterable[StrPath] = ()) -> Path:
-    """``output`` as a Path, refused when it is one of ``inputs``, a directory, or exists
-    (without ``overwrite``).
+    """``output`` as a Path, refused when it is one of ``inputs``, a directory or another
+    non-regular file (``/dev/null``), or exists (without ``overwrite``).
     """
     out = Path(output)
     if out.is_dir():
         raise RecordingIOError(f"output {out} is a directory; give a file name")
+    if out.exists() and not out.is_file():  # the rename would replace a device node or pipe
+        raise RecordingIOError(
+            f"output {out} is not a regular file (a device, pipe or socket); give a file name"
+        )
     for given in inputs:
         src = Path(given)
         if out.exists() and src.exists() and out.samefile(src):

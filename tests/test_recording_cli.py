@@ -5,6 +5,8 @@ line on stderr with exit code 2, never a traceback or a hang.
 from __future__ import annotations
 
 import json
+import os
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -375,7 +377,12 @@ def test_outputs_that_would_lose_data_are_refused(
     before = rec.read_bytes()
     folder = tmp_path / "folder.csv"
     folder.mkdir()
+    fifo = tmp_path / "fifo.csv"  # like /dev/null: renaming over it would replace the node
+    os.mkfifo(fifo)
     cases = [
+        (("export", rec, "-o", fifo, "--force"), "is not a regular file"),
+        (("import", folder, "-o", fifo, "--force"), "is not a regular file"),
+        (("recover", rec, fifo, "--force"), "is not a regular file"),
         (("export", rec, "-o", rec, "--format", "csv", "--force"), "is the input file"),
         (("recover", rec, rec, "--force"), "is the input file"),
         (("export", rec, "-o", folder, "--force"), "is a directory"),
@@ -389,7 +396,8 @@ def test_outputs_that_would_lose_data_are_refused(
         rc, _, err = run(capsys, *args)
         assert message in one_line_error(rc, err, str(args[0])), args
     assert rec.read_bytes() == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder.csv", "rec.mcap"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo.csv", "folder.csv", "rec.mcap"]
+    assert stat.S_ISFIFO(fifo.stat().st_mode)
 
 
 def test_a_failed_import_leaves_no_partial_output_and_keeps_the_old_one(
