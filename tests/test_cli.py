@@ -128,3 +128,29 @@ def test_run_and_validate_share_their_model_options() -> None:
             "t.toml",
         )
         assert parser.parse_args([*argv, "--calibrate"]).calibrate is True
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["simulate", "--duration", "-1"], "--duration must be > 0 s, got -1.0"),
+        (["simulate", "--duration", "nan"], "--duration must be > 0 s, got nan"),
+        (["validate", "recordings"], "recordings is a directory, not a recording"),
+        (
+            ["view", "recordings/example_healthy.mcap", "--save", "recordings"],
+            "--save needs a file name (OUT.rrd), got the directory recordings",
+        ),
+    ],
+)
+def test_bad_paths_and_values_are_one_line_exit_2(
+    argv: list[str],
+    message: str,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from pathlib import Path
+
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])  # the repository: recordings/
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"gearbench {argv[0]}: error: {message}"]

@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
             f"({result.settings.velocity_band_hz[0]:g}-{result.settings.velocity_band_hz[1]:g} "
             f"Hz, zone {c.iso_zone}, class {result.settings.machine_class}), displacement "
             f"{_fmt(c.displacement_pp_um, '.3g')} um p-p (pinion-synchronous "
-            f"{_fmt(m.get('displacement_sync_pp_pinion', math.nan) * 1e6, '.3g')}), kurtosis "
+            f"{_fmt(m.get('displacement_sync_pp_pinion', math.nan) * 1e6, '.3g')} um), kurtosis "
             f"{_fmt(m.get('accel_kurtosis', math.nan), '.3g')}, FM4 pinion "
             f"{_fmt(m.get('fm4_pinion', math.nan), '.3g')}, SER pinion/gear "
             f"{_fmt(_ser(result, c.name, 'pinion'), '.3g')}/"

@@ -164,6 +164,8 @@ def run(args: argparse.Namespace) -> int:
     from gearbench.errors import UsageError
     from models import GearPair, OperatingPoint
 
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise UsageError(f"--duration must be > 0 s, got {args.duration}")
     if args.periods < 1:
         raise UsageError(f"--periods must be >= 1, got {args.periods}")
     if args.out is not None and args.out.suffix not in (".parquet", ".csv"):

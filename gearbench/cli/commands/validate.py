@@ -25,6 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gearbench.errors import UsageError
     from gearbench.pipeline import (
         format_summary,
         load_tolerances,
@@ -32,6 +33,8 @@ def run(args: argparse.Namespace) -> int:
         validate_recording,
     )
 
+    if args.recording.is_dir():
+        raise UsageError(f"{args.recording} is a directory, not a recording")
     models = models_from_arg(args.model)
     tol = load_tolerances(args.tolerances)
     result = validate_recording(

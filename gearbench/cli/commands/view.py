@@ -67,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--serve-seconds needs --serve")
     if args.serve_seconds is not None and not args.serve_seconds > 0:
         raise UsageError(f"--serve-seconds must be > 0, got {args.serve_seconds}")
+    if args.save is not None and args.save.is_dir():
+        raise UsageError(f"--save needs a file name (OUT.rrd), got the directory {args.save}")
     if args.max_points is not None and args.max_points < 2:
         raise UsageError(f"--max-points must be an integer >= 2, got {args.max_points}")
     spawn = False
