@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -148,9 +149,18 @@ def test_bad_paths_and_values_are_one_line_exit_2(
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    from pathlib import Path
-
     monkeypatch.chdir(Path(__file__).resolve().parents[1])  # the repository: recordings/
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"gearbench {argv[0]}: error: {message}"]
+
+
+def test_batch_trend_of_a_directory_without_a_dataset_is_one_line_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["batch", "trend", str(tmp_path)]) == 2  # was an internal ArrowInvalid error
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"gearbench batch: error: {tmp_path} holds no dataset files (make one with gearbench "
+        "batch analyze or batch sweep)"
+    ]

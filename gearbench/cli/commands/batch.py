@@ -180,9 +180,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _trend(args: argparse.Namespace) -> int:
+    from gearbench.batch.dataset import open_dataset
     from gearbench.batch.trend import trend_table, write_trend_html, write_trend_rrd
     from gearbench.cli.output import print_json
+    from gearbench.errors import UsageError
 
+    if not open_dataset(args.dataset).files:
+        raise UsageError(
+            f"{args.dataset} holds no dataset files (make one with gearbench batch analyze or "
+            "batch sweep)"
+        )
     table = trend_table(args.dataset, features=args.feature, channels=args.channel)
     out = Path(args.output) if args.output else Path(args.dataset) / "_trend.html"
     write_trend_html(table, out, by=args.by, title=f"Fleet trend: {args.dataset}")
