@@ -1,9 +1,9 @@
 """``batch analyze`` end to end: real recordings, three executors, failures, skipping, CLI.
 
-The recordings are the project's examples (``recordings/example_*.mcap``, 3 s) and three made
+The recordings are the project's examples (``recordings/example_*.mcap``, 6 s) and three made
 here with the synthetic NI-9234 and the MCAP recorder (4 s each, the shortest the default 4 s
 spectral segment accepts), plus a file of garbage named ``.mcap``. The executor comparisons use
-1.5 s segments, so that the 3 s examples are analysable too.
+1.5 s segments, which keeps the analyses short.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from processing.analysis import AnalysisSettings
 
 T0_NS = 1_796_000_000 * 10**9
 EXAMPLES = Path(__file__).resolve().parents[1] / "recordings"
-SETTINGS = AnalysisSettings(segment_s=1.5)  # the examples are 3 s long
+SETTINGS = AnalysisSettings(segment_s=1.5)  # short segments keep the test fast
 RUNS = [  # (fault, speed rpm, seed, hours after T0)
     ("healthy", 800.0, 11, 0),
     ("tooth_crack", 820.0, 12, 5),
@@ -86,7 +86,7 @@ def test_local_batch_rows_match_the_recordings(fleet: Path, local_dataset: Path)
     assert len(runs) == 6
     examples = runs.loc[[str(p) for p in sorted(EXAMPLES.glob("example_*.mcap"))]]
     assert sorted(examples["fault"]) == ["eccentricity_pinion", "healthy", "tooth_crack"]
-    assert (examples["duration_s"] == 3.0).all()  # as recordings/README.md says
+    assert (examples["duration_s"] == 6.0).all()  # as recordings/README.md says
     for i, (fault, rpm, seed, hours) in enumerate(RUNS):
         path = fleet / f"run{i}.mcap"
         r = runs.loc[str(path.resolve())]
