@@ -35,8 +35,11 @@ class Response:
     mesh_force_n : ndarray (n,)
         Dynamic mesh force along the line of action F_p (sum over tooth pairs) (N).
     tangential_force_n, radial_force_n, total_force_n : ndarray (n,)
-        F_t = F_p cos(alpha) + F_f sin(alpha), F_r = F_p sin(alpha) - F_f cos(alpha), and
-        sqrt(F_t^2 + F_r^2), as in the seed study (N).
+        Tangential and radial components (perpendicular to / along the line of centres) of the
+        mesh force on the gear, F_t = F_p cos(alpha) - F_f sin(alpha) and
+        F_r = F_p sin(alpha) + F_f cos(alpha), with F_f the friction force on the gear along +x
+        (x points from the pinion-centre side to the gear-centre side; the seed prints the
+        same formula with the opposite x), and sqrt(F_t^2 + F_r^2) (N). See docs/model.md.
     transmission_error_m : ndarray (n,)
         Dynamic transmission error along the line of action (m).
     pairs_in_contact : ndarray of int (n,)
