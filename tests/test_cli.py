@@ -164,3 +164,17 @@ def test_batch_trend_of_a_directory_without_a_dataset_is_one_line_exit_2(
         f"gearbench batch: error: {tmp_path} holds no dataset files (make one with gearbench "
         "batch analyze or batch sweep)"
     ]
+
+
+def test_closed_pipe_ends_quietly() -> None:
+    # `gearbench --help | head -1` style: the reader closes early; no error line, no traceback.
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gearbench", "modes"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # closed before the command prints anything: its first write fails
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141  # 128 + SIGPIPE, as a shell tool would
+    assert err == ""

@@ -39,6 +39,7 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
 EXIT_OK = 0
 EXIT_FAILED = 1  # the job ran and its result is a failure (e.g. validation verdict "fail")
 EXIT_USAGE = 2  # the user's input was wrong
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell tool killed by a closed pipe returns
 
 
 class _Parser(argparse.ArgumentParser):
@@ -92,7 +93,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     debug = os.environ.get("GEARBENCH_DEBUG", "") not in ("", "0")
     try:
-        return int(args._run(args))
+        code = int(args._run(args))
+        sys.stdout.flush()  # a closed pipe shows up here, not at interpreter exit
+        return code
+    except BrokenPipeError:
+        # the reader went away (`gearbench modes | head -2`): stop quietly, like other tools
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except USER_ERRORS as exc:
         if debug:
             raise
