@@ -751,6 +751,10 @@ def run_main_job(config: RunConfig | None = None, *, progress: Progress | None =
 # --- human summary ----------------------------------------------------------------------------
 
 
+# SI inside, bench units on screen: displacement in um, velocity in mm/s.
+_DISPLAY_UNITS: dict[str, tuple[str, float]] = {"m": ("um", 1e6), "m/s": ("mm/s", 1e3)}
+
+
 def format_summary(result: JobResult) -> str:
     """The final summary table of ``gearbench run`` / ``validate`` (plain text)."""
     sc = result.score
@@ -765,7 +769,7 @@ def format_summary(result: JobResult) -> str:
     for m in sc.metrics:
         by_name.setdefault(m.name, {"m": m})[m.model] = m
     head = f"{'metric':<34s} {'unit':<6s} {'measured':>10s}" + "".join(
-        f" {name:>16s}" for name in models
+        f" {name:>20s}" for name in models
     )
     lines.append(head)
     lines.append("-" * len(head))
@@ -778,16 +782,18 @@ def format_summary(result: JobResult) -> str:
                     sb[model][0] += 1
                     sb[model][1] += group[model].verdict == "fail"
             continue
+        unit, scale = _DISPLAY_UNITS.get(first.unit, (first.unit, 1.0))
         cells = []
         for model in models:
             ms = group.get(model)
             if ms is None:
-                cells.append(f" {'-':>16s}")
+                cells.append(f" {'-':>20s}")
                 continue
             rel = f"{100 * ms.relative_error:+.0f}%" if math.isfinite(ms.relative_error) else "n/a"
             mark = "ok" if ms.verdict == "pass" else "FAIL"
-            cells.append(f" {f'{ms.predicted:.4g} {rel} {mark}':>16s}")
-        lines.append(f"{name:<34s} {first.unit:<6s} {first.measured:>10.4g}" + "".join(cells))
+            cell = f"{ms.predicted * scale:.4g} {rel} {mark}"
+            cells.append(f" {cell:>20s}")
+        lines.append(f"{name:<34s} {unit:<6s} {first.measured * scale:>10.4g}" + "".join(cells))
     if any(v[0] for v in sb.values()):
         lines.append(
             "sidebands: "
