@@ -36,16 +36,26 @@ def save_toml(obj: Any, path: str | Path) -> Path:
     return p
 
 
+def _read_text(p: Path) -> str:
+    """The file's text; a directory or a binary file is a one-line UsageError."""
+    if p.is_dir():
+        raise UsageError(f"{p}: is a directory, expected a TOML file")
+    try:
+        return p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise UsageError(f"{p}: not a TOML file (not UTF-8 text)") from None
+
+
 def load_toml(cls: type[T], path: str | Path) -> T:
     """Read ``cls`` from the TOML file ``path``."""
     p = Path(path)
-    return loads_toml(cls, p.read_text(encoding="utf-8"), where=str(p))
+    return loads_toml(cls, _read_text(p), where=str(p))
 
 
 def read_toml_table(path: str | Path) -> dict[str, Any]:
     """Read a TOML file into a dict, with one-line errors."""
     p = Path(path)
     try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
+        return tomllib.loads(_read_text(p))
     except tomllib.TOMLDecodeError as exc:
         raise UsageError(f"{p}: {exc}") from None

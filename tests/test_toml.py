@@ -62,3 +62,16 @@ def test_unknown_key_is_an_error() -> None:
     with pytest.raises(ParameterError, match="module_m"):
         loads_toml(GearPair, "module_m = 0.0\n")
     assert math.isclose(loads_toml(GearPair, "module_m = 3\n").module_m, 3.0)
+
+
+def test_binary_or_directory_parameter_file_is_a_usage_error(tmp_path: Path) -> None:
+    from gearbench.config import read_toml_table
+
+    blob = tmp_path / "params.toml"
+    blob.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe\x00")
+    with pytest.raises(UsageError, match=r"not a TOML file \(not UTF-8 text\)"):
+        load_toml(GearPair, blob)
+    with pytest.raises(UsageError, match="not a TOML file"):
+        read_toml_table(blob)
+    with pytest.raises(UsageError, match="is a directory"):
+        read_toml_table(tmp_path)
