@@ -585,3 +585,11 @@ def test_saved_blueprint_puts_spectrum_detections_and_models_on_one_axis(
     assert by_name["acceleration (m/s^2)"]["space_origin"] == ["/bench/accel"]
     assert by_name["velocity RMS trend (mm/s)"]["space_origin"] == ["/bench/velocity_rms_mm_s"]
     assert by_name["events"]["class_identifier"] == ["TextLog"]
+
+
+def test_viewer_uses_the_shared_die_with_parent_helper() -> None:
+    # one implementation of PR_SET_PDEATHSIG for every child we start (chromium, rerun)
+    import gearbench.browser
+    import gearbench.viz.viewer
+
+    assert gearbench.viz.viewer._die_with_parent is gearbench.browser._die_with_parent

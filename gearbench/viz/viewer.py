@@ -23,6 +23,7 @@ from types import TracebackType
 import rerun as rr
 import rerun.blueprint as rrb
 
+from gearbench.browser import _die_with_parent
 from gearbench.errors import GearbenchError, UsageError
 
 LOOPBACK = "127.0.0.1"
@@ -79,15 +80,6 @@ def free_port(preferred: int | None = None) -> int:
                 continue
             return int(s.getsockname()[1])
     raise ViewerError("no free TCP port on 127.0.0.1")  # pragma: no cover
-
-
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
-    """Linux: the child gets SIGTERM when the process that started it exits (even killed)."""
-    import ctypes
-    import signal
-
-    with contextlib.suppress(Exception):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def _wait_listening(port: int, proc: subprocess.Popen[bytes], timeout_s: float) -> None:
