@@ -31,6 +31,9 @@ from processing.analysis import AnalysisSettings
 
 T0_NS = 1_796_000_000 * 10**9
 EXAMPLES = Path(__file__).resolve().parents[1] / "recordings"
+# only the committed examples: ``gearbench run`` (the README quick start) writes run_*.mcap
+# next to them, which must not change these tests
+EXAMPLE_FILES = sorted(EXAMPLES.glob("example_*.mcap"))
 SETTINGS = AnalysisSettings(segment_s=1.5)  # short segments keep the test fast
 RUNS = [  # (fault, speed rpm, seed, hours after T0)
     ("healthy", 800.0, 11, 0),
@@ -69,7 +72,7 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def local_dataset(fleet: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("ds") / "local"
-    summary = analyze_batch([fleet, EXAMPLES], out, options=AnalyzeOptions(settings=SETTINGS))
+    summary = analyze_batch([fleet, *EXAMPLE_FILES], out, options=AnalyzeOptions(settings=SETTINGS))
     assert len(summary.done) == 6 and len(summary.failed) == 1
     return out
 
@@ -84,7 +87,7 @@ def test_local_batch_rows_match_the_recordings(fleet: Path, local_dataset: Path)
     df = read_dataset(local_dataset)
     runs = df.drop_duplicates("content_hash").set_index("source_path")
     assert len(runs) == 6
-    examples = runs.loc[[str(p) for p in sorted(EXAMPLES.glob("example_*.mcap"))]]
+    examples = runs.loc[[str(p) for p in EXAMPLE_FILES]]
     assert sorted(examples["fault"]) == ["eccentricity_pinion", "healthy", "tooth_crack"]
     assert (examples["duration_s"] == 6.0).all()  # as recordings/README.md says
     for i, (fault, rpm, seed, hours) in enumerate(RUNS):
@@ -113,7 +116,7 @@ def test_local_cluster_gives_an_identical_dataset(
 ) -> None:
     out = tmp_path / "cluster"
     summary = analyze_batch(
-        [fleet, EXAMPLES],
+        [fleet, *EXAMPLE_FILES],
         out,
         options=AnalyzeOptions(settings=SETTINGS),
         executor=ExecutorSpec(kind="dask", workers=2),
