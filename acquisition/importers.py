@@ -148,6 +148,14 @@ def read_tdms(path: Path, *, group: str | None = None) -> ImportedTable:
         raise RecordingFormatError(
             f"{path}: channels of group {chosen.name!r} have different lengths {sorted(lengths)}"
         )
+    bad = [c.name for c in channels if not _numeric_dtype(c.dtype)]
+    if bad:
+        tdms.close()
+        raise RecordingFormatError(
+            f"{path}: channel(s) {', '.join(bad)} of group {chosen.name!r} are not numeric "
+            f"({', '.join(str(c.dtype) for c in channels if c.name in bad)}); a recording "
+            "holds numbers only"
+        )
     props: dict[str, Any] = {}
     for obj in (tdms, chosen, *channels):
         props.update({k: v for k, v in obj.properties.items() if k in _PROPERTY_KEYS})
@@ -167,6 +175,15 @@ def read_tdms(path: Path, *, group: str | None = None) -> ImportedTable:
         start_time_ns=start,
         properties=props,
     )
+
+
+def _numeric_dtype(dtype: Any) -> bool:
+    """Whether ``dtype`` is a real or integer numpy dtype (not bool, complex, text, time)."""
+    try:
+        dt = np.dtype(dtype)
+    except TypeError:
+        return False
+    return bool(np.issubdtype(dt, np.integer) or np.issubdtype(dt, np.floating))
 
 
 _TDMS_EPOCH_S = 2_082_844_800  # 1904-01-01 (LabVIEW epoch) to 1970-01-01, in s
@@ -201,17 +218,31 @@ def read_csv(path: Path, *, time_column: str | None = None) -> ImportedTable:
         tcol = next((n for n in names if n.lower() in _TIME_COLUMNS), None)
     elif tcol not in names:
         raise ConfigurationError(f"time column must be one of {', '.join(names)}, got {tcol!r}")
+    # pandas >= 3 reads text as StringDtype, which numpy cannot interpret: ask pandas
+    numeric = [
+        pd.api.types.is_numeric_dtype(dt) and not pd.api.types.is_bool_dtype(dt) for dt in df.dtypes
+    ]
+    bad = [names[i] for i in range(len(names)) if not numeric[i]]
+    if bad:
+        first = df.iloc[:, names.index(bad[0])]
+        sample = next((v for v in first if not _is_number(v)), first.iloc[0])
+        raise RecordingFormatError(
+            f"{path}: column(s) {', '.join(bad)} are not numeric (column {bad[0]} holds "
+            f"{str(sample)[:40]!r}); every column must hold numbers only"
+        )
     fs = None
     if tcol is not None:
         t = df.iloc[:, names.index(tcol)].to_numpy(dtype=np.float64)
+        if not np.all(np.isfinite(t)):
+            row = int(np.argwhere(~np.isfinite(t))[0][0])
+            raise RecordingFormatError(
+                f"{path}: time column {tcol}, row {row}: not a finite number"
+            )
         fs = _rate_from_times(t, path)
         keep = [i for i, n in enumerate(names) if n != tcol]
     else:
         keep = list(range(len(names)))
     data = df.iloc[:, keep]
-    bad = [names[i] for i in keep if not np.issubdtype(df.dtypes.iloc[i], np.number)]
-    if bad:
-        raise RecordingFormatError(f"{path}: column(s) {', '.join(bad)} are not numeric")
     values = np.ascontiguousarray(data.to_numpy(dtype=np.float64).T)
     return ImportedTable(
         n_samples=values.shape[1],
@@ -220,6 +251,14 @@ def read_csv(path: Path, *, time_column: str | None = None) -> ImportedTable:
         fs_hz=fs,
         units=tuple(units[i] for i in keep),
     )
+
+
+def _is_number(value: Any) -> bool:
+    try:
+        float(value)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 def _rate_from_times(t: NDArray[np.float64], path: Path) -> float:
@@ -289,17 +328,27 @@ def read_numpy(path: Path) -> ImportedTable:
                     "the only array)"
                 )
             if "fs_hz" in keys:
-                fs = float(loaded["fs_hz"])
+                try:
+                    fs = float(loaded["fs_hz"])
+                except (TypeError, ValueError):
+                    raise RecordingFormatError(
+                        f"{path}: fs_hz must be a number, got {loaded['fs_hz']!r}"
+                    ) from None
             if "channel_names" in keys:
                 names = tuple(str(n) for n in loaded["channel_names"])
             if "units" in keys:
                 units = tuple(str(u) for u in loaded["units"])
             if "start_time_ns" in keys:
-                start = int(loaded["start_time_ns"])
+                try:
+                    start = int(loaded["start_time_ns"])
+                except (TypeError, ValueError):
+                    raise RecordingFormatError(
+                        f"{path}: start_time_ns must be an integer, got {loaded['start_time_ns']!r}"
+                    ) from None
     else:
         arr = loaded
     arr2 = arr[None, :] if arr.ndim == 1 else arr
-    if arr2.ndim != 2 or not np.issubdtype(arr2.dtype, np.number):
+    if arr2.ndim != 2 or not _numeric_dtype(arr2.dtype):
         raise RecordingFormatError(
             f"{path}: samples must be a numeric array of shape (n_channels, n_samples), got "
             f"{arr.dtype} {arr.shape}"
@@ -356,7 +405,9 @@ class TableSource(SourceBase):
         columns: Sequence[int],
         *,
         block_size: int = 1024,
+        origin: str = "",
     ) -> None:
+        self._origin = origin
         self._table = table
         self._stream = stream
         self._metadata = metadata
@@ -371,8 +422,20 @@ class TableSource(SourceBase):
         for lo in range(0, n, step):
             chunk = self._table.read(lo, min(lo + step, n))[self._columns] * self._factors
             if not np.all(np.isfinite(chunk)):
-                bad = lo + int(np.argwhere(~np.isfinite(chunk))[0][1])
-                raise RecordingFormatError(f"sample {bad} is not a finite number")
+                row, col = (int(v) for v in np.argwhere(~np.isfinite(chunk))[0])
+                raw = self._table.read(lo + col, lo + col + 1)[self._columns[row], 0]
+                what = (
+                    "NaN"
+                    if np.isnan(raw)
+                    else "inf"
+                    if np.isinf(raw)
+                    else "too large after the unit conversion"
+                )
+                where = f"{self._origin}: " if self._origin else ""
+                raise RecordingFormatError(
+                    f"{where}channel {self._stream.channels[row].name}, sample {lo + col} is not "
+                    f"a finite number ({what}); nothing was written"
+                )
             for a in range(0, chunk.shape[1], self._block_size):
                 part = chunk[:, a : a + self._block_size]
                 yield make_block(self._stream, part, lo + a, seq)
@@ -532,7 +595,9 @@ def import_file(
         operator_note=note if note is not None else str(props.get("operator_note", "")),
         source=f"import:{kind}:{src_path.name}",
     )
-    source = TableSource(table, stream, metadata, factors, columns, block_size=block_size)
+    source = TableSource(
+        table, stream, metadata, factors, columns, block_size=block_size, origin=str(src_path)
+    )
     # written beside OUT and renamed when complete: a bad sample half-way, or a failed write,
     # leaves no partial OUT and keeps the file --force would have replaced
     with replacing(out, "importing") as tmp:

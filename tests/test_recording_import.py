@@ -217,3 +217,74 @@ def test_cli_import_with_metadata(
     assert rc == 2 and err == [
         f"gearbench import: error: No such file or directory: {tmp_path / 'none.wav'}"
     ]
+
+
+def _cli_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
+    """Run ``gearbench argv``; it must fail as a user error (exit 2, one stderr line)."""
+    capsys.readouterr()
+    rc = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1, err
+    return err[0]
+
+
+def test_non_numeric_columns_and_channels_are_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # pandas >= 3 reads a text column as StringDtype, which numpy cannot interpret: this was
+    # "internal error: TypeError" (exit 1) before
+    f = tmp_path / "bad.csv"
+    f.write_text("time_s,front,label\n0,1.0,ok\n0.001,2.0,ok\n0.002,3.0,x\n")
+    err = _cli_error(capsys, ["import", str(f), "-o", str(tmp_path / "bad.mcap")])
+    assert "internal error" not in err
+    assert f"{f}: column(s) label are not numeric" in err and "'ok'" in err
+    # a text time column is named the same way
+    f.write_text("time_s,front\n0,1\nlater,2\n")
+    err = _cli_error(capsys, ["import", str(f), "-o", str(tmp_path / "bad.mcap")])
+    assert "column(s) time_s are not numeric" in err
+    # a TDMS string channel, and a complex / text NumPy array
+    t = tmp_path / "s.tdms"
+    with TdmsWriter(t) as w:
+        w.write_segment(
+            [
+                ChannelObject("G", "a", np.arange(3.0)),
+                ChannelObject("G", "note", np.array(["x", "y", "z"])),
+            ]
+        )
+    err = _cli_error(capsys, ["import", str(t), "--fs", "100", "-o", str(tmp_path / "t.mcap")])
+    assert f"{t}: channel(s) note of group 'G' are not numeric" in err
+    for arr in (np.ones((1, 8), dtype=complex), np.array([["a", "b"]])):
+        n = tmp_path / "c.npy"
+        np.save(n, arr)
+        err = _cli_error(capsys, ["import", str(n), "--fs", "100", "-o", str(tmp_path / "c.mcap")])
+        assert f"{n}: samples must be a numeric array" in err
+    assert not list(tmp_path.glob("*.mcap")) and not list(tmp_path.glob(".*"))
+
+
+def test_nan_names_file_and_channel_and_leaves_nothing(
+    tmp_path: Path, rng: np.random.Generator, capsys: pytest.CaptureFixture[str]
+) -> None:
+    x = rng.standard_normal((2, 70_000))  # more than one 64 Ki-sample read chunk
+    x[1, 68_000] = np.nan
+    f = tmp_path / "nan.npy"
+    np.save(f, x)
+    out = tmp_path / "out.mcap"
+    argv = ["import", str(f), "--fs", "8192", "--names", "pinion_x,gear_y", "-o", str(out)]
+    err = _cli_error(capsys, argv)
+    assert err.endswith(
+        f"{f}: channel gear_y, sample 68000 is not a finite number (NaN); nothing was written"
+    )
+    # the import is written beside OUT and renamed when complete: nothing is left, not even
+    # the temporary file, and a rerun needs no --force
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["nan.npy"]
+    x[1, 68_000] = 0.0
+    np.save(f, x)
+    capsys.readouterr()
+    assert main(argv) == 0, capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["nan.npy", "out.mcap"]
+    # an empty CSV cell is NaN too: the column and the row are named
+    c = tmp_path / "gap.csv"
+    c.write_text("time_s,a [g],b [g]\n0,1,2\n0.001,3,\n0.002,5,6\n")
+    err = _cli_error(capsys, ["import", str(c), "-o", str(tmp_path / "gap.mcap")])
+    assert f"{c}: channel b, sample 1 is not a finite number (NaN)" in err
+    assert not (tmp_path / "gap.mcap").exists()
