@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gearbench.batch.dataset import write_run
+from gearbench.batch.dataset import check_manifest, write_run
 from gearbench.batch.trend import trend_table, write_trend_html
 from gearbench.cli import main
 from gearbench.errors import UsageError
@@ -23,6 +23,7 @@ from tests.test_batch_framework import _rows
 def fleet(tmp_path: Path) -> Path:
     """Five runs, written out of time order, two faults; value = 10 * minute + channel no."""
     root = tmp_path / "fleet"
+    check_manifest(root, "analyze", {})  # what batch analyze writes first
     for minute, fault in [(3, "healthy"), (1, "healthy"), (4, "wear"), (0, "healthy"), (2, "wear")]:
         key = f"{minute:02x}" * 16
         rows = pd.concat(
@@ -105,3 +106,28 @@ def test_rerun_trend_holds_one_scalar_per_run(fleet: Path, tmp_path: Path) -> No
     assert values == [1.0, 11.0, 21.0, 31.0, 41.0]  # exact: written as float64
     starts = pd.to_datetime(tbl["start_time"].to_pylist(), utc=True)
     assert list(starts) == list(t[t["channel"] == "gear_x"]["start_time"])
+
+
+def test_cli_trend_of_a_directory_that_is_not_a_dataset(
+    fleet: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Parquet run files (valid, but of another table) without _batch.json
+    other = tmp_path / "other"
+    part = other / "source=x" / "fault=y"
+    part.mkdir(parents=True)
+    pd.DataFrame({"a": [1]}).to_parquet(part / "part-deadbeef.parquet")
+    assert main(["batch", "trend", str(other)]) == 2
+    err = capsys.readouterr().err
+    assert f"{other} is not a gearbench batch dataset (no _batch.json)" in err
+    assert "internal error" not in err and len(err.strip().splitlines()) == 1
+    # a run file that is not Parquet at all
+    (part / "part-deadbeef.parquet").write_bytes(b"junk\n")
+    assert main(["batch", "trend", str(other)]) == 2
+    err = capsys.readouterr().err
+    assert f"{other} is not a gearbench batch dataset (no _batch.json)" in err
+    assert "internal error" not in err and len(err.strip().splitlines()) == 1
+    # the same junk inside a real dataset: still one line, without the (no _batch.json) part
+    bad = fleet / "source=measured" / "fault=healthy" / "part-deadbeef.parquet"
+    bad.write_bytes(b"junk\n")
+    with pytest.raises(UsageError, match=re.escape(f"{fleet} is not a gearbench batch dataset:")):
+        trend_table(fleet)

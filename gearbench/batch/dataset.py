@@ -144,12 +144,21 @@ def open_dataset(root: str | Path) -> pads.Dataset:
         raise FileNotFoundError(2, "No such dataset directory", str(base))
     # the run files only (an explicit list): a stray file in the directory cannot break reading
     files = sorted(str(p) for p in base.glob(_PART_GLOB) if _PART_RE.match(p.name))
-    return pads.dataset(
-        files,
-        format="parquet",
-        partitioning=pads.partitioning(PARTITION_SCHEMA, flavor="hive"),
-        partition_base_dir=str(base),
-    )
+    try:
+        return pads.dataset(
+            files,
+            format="parquet",
+            partitioning=pads.partitioning(PARTITION_SCHEMA, flavor="hive"),
+            partition_base_dir=str(base),
+        )
+    except (pa.ArrowInvalid, OSError) as exc:  # a run file that is not Parquet
+        raise UsageError(f"{not_a_dataset(base)}: {str(exc).splitlines()[0]}") from None
+
+
+def not_a_dataset(root: str | Path) -> str:
+    """``"ROOT is not a gearbench batch dataset"`` with why when ``_batch.json`` is missing."""
+    why = "" if manifest_path(root).is_file() else f" (no {MANIFEST_NAME})"
+    return f"{root} is not a gearbench batch dataset{why}"
 
 
 def read_dataset(

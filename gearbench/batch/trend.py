@@ -17,9 +17,10 @@ from pathlib import Path
 from typing import Any, Literal
 
 import pandas as pd
+import pyarrow as pa
 import pyarrow.compute as pc
 
-from gearbench.batch.dataset import open_dataset
+from gearbench.batch.dataset import manifest_path, not_a_dataset, open_dataset
 from gearbench.errors import UsageError
 
 TrendAxis = Literal["time", "run", "speed"]
@@ -52,6 +53,14 @@ TREND_COLUMNS: tuple[str, ...] = (
 )
 
 
+def _read(dataset: Any, root: str | Path, **kwargs: Any) -> Any:
+    """``dataset.to_table(**kwargs)``; a run file that cannot be read is a :class:`UsageError`."""
+    try:
+        return dataset.to_table(**kwargs)
+    except (pa.ArrowInvalid, OSError) as exc:
+        raise UsageError(f"{not_a_dataset(root)}: {str(exc).splitlines()[0]}") from None
+
+
 def trend_table(
     root: str | Path,
     *,
@@ -65,8 +74,15 @@ def trend_table(
     ``run_id`` order. Unknown feature or channel names raise :class:`UsageError` listing the
     available ones.
     """
+    if not manifest_path(root).is_file():
+        raise UsageError(
+            f"{not_a_dataset(root)}; make one with gearbench batch analyze or batch sweep"
+        )
     dataset = open_dataset(root)
-    names = pc.unique(dataset.to_table(columns=["feature"])["feature"]).to_pylist()
+    missing = [c for c in ("feature", "channel", "value") if c not in dataset.schema.names]
+    if missing:
+        raise UsageError(f"{not_a_dataset(root)}: its files have no {', '.join(missing)} column")
+    names = pc.unique(_read(dataset, root, columns=["feature"])["feature"]).to_pylist()
     available = sorted(n for n in names if n is not None)
     if not available:
         raise UsageError(f"dataset {root} has no feature rows")
@@ -80,7 +96,7 @@ def trend_table(
         )
     where = pc.field("feature").isin(list(features))
     if channels is not None:
-        have = pc.unique(dataset.to_table(columns=["channel"])["channel"]).to_pylist()
+        have = pc.unique(_read(dataset, root, columns=["channel"])["channel"]).to_pylist()
         bad = [c for c in channels if c not in have]
         if bad:
             raise UsageError(
@@ -89,7 +105,7 @@ def trend_table(
             )
         where = where & pc.field("channel").isin(list(channels))
     cols = ["content_hash", *(c for c in TREND_COLUMNS if c != "run_number")]
-    df = dataset.to_table(columns=cols, filter=where).to_pandas()
+    df = _read(dataset, root, columns=cols, filter=where).to_pandas()
     runs = (
         df.loc[:, ["content_hash", "run_id", "start_time"]]
         .drop_duplicates("content_hash")
