@@ -242,7 +242,13 @@ def make_block(
 
 @dataclass(frozen=True, slots=True)
 class RunMetadata:
-    """What was run: the conditions a recording was made under, for re-analysis years later."""
+    """What was run: the conditions a recording was made under, for re-analysis years later.
+
+    ``operating_point_known`` is False when the speed was not given (an import without
+    ``--rpm`` from a file that does not say it): ``operating_point`` then holds the bench
+    defaults as placeholders, not a measurement, and analysis must not trust its speed.
+    Recordings written before the field existed read as True (the dataclass default).
+    """
 
     operating_point: OperatingPoint = field(default_factory=OperatingPoint)
     gear_pair: GearPair = field(default_factory=GearPair)
@@ -252,3 +258,4 @@ class RunMetadata:
     run_id: str = ""
     operator_note: str = ""
     source: str = "synthetic"
+    operating_point_known: bool = True

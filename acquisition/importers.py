@@ -491,7 +491,9 @@ def import_file(
         Sensor sensitivity (mV/g): stored with the channels, needed for V / mV data.
     speed_rpm, load_torque_nm, gear_pair, fault, note
         Run metadata; default the file's properties, else the seed bench defaults and
-        ``"unknown"`` fault.
+        ``"unknown"`` fault. When neither ``speed_rpm`` nor the file gives the speed, the
+        run is stored with ``operating_point_known=False`` (the default operating point is a
+        placeholder).
     start_time_ns : int, optional
         Absolute time of the first sample (ns since epoch); default the file's, else 0.
     group, time_column
@@ -587,6 +589,8 @@ def import_file(
     )
     metadata = RunMetadata(
         operating_point=op,
+        # without a speed the stored operating point is the bench default, not a measurement
+        operating_point_known=speed_rpm is not None or "speed_rpm" in props,
         gear_pair=base_pair,
         fault=fault or str(props.get("fault", "unknown")),
         seed=None,

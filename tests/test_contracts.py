@@ -71,3 +71,17 @@ def test_channel_validation_and_sensitivity() -> None:
     c = ChannelInfo("a", sensitivity_mv_per_g=100.0, range_v=5.0)
     # 100 mV/g at +-5 V clips at 50 g.
     assert abs(c.full_scale_m_s2 - 50 * 9.80665) < 1e-9
+
+
+def test_run_metadata_operating_point_known_serde() -> None:
+    from acquisition import RunMetadata
+    from models.serde import from_dict, to_dict
+
+    md = RunMetadata(source="import:npy:a.npy", operating_point_known=False)
+    d = to_dict(md)
+    assert d["operating_point_known"] is False and list(d)[-1] == "operating_point_known"
+    assert from_dict(RunMetadata, d) == md
+    # a dict written before the field existed (no key) reads as known, the old meaning
+    del d["operating_point_known"]
+    assert from_dict(RunMetadata, d).operating_point_known is True
+    assert RunMetadata().operating_point_known is True

@@ -6,6 +6,7 @@ conversion by hand), and compared with the replayed recording.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,8 @@ import pytest
 from nptdms import ChannelObject, GroupObject, RootObject, TdmsWriter
 from scipy.io import wavfile
 
-from acquisition import ConfigurationError, RecordingFormatError
+from acquisition import ConfigurationError, RecordingFormatError, RunMetadata
+from acquisition import mcap_schema as ms
 from acquisition.importers import import_file
 from acquisition.replay import ReplaySource
 from gearbench.cli import main
@@ -288,3 +290,58 @@ def test_nan_names_file_and_channel_and_leaves_nothing(
     err = _cli_error(capsys, ["import", str(c), "-o", str(tmp_path / "gap.mcap")])
     assert f"{c}: channel b, sample 1 is not a finite number (NaN)" in err
     assert not (tmp_path / "gap.mcap").exists()
+
+
+def test_operating_point_known_round_trip(
+    tmp_path: Path, rng: np.random.Generator, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = tmp_path / "arr.npy"
+    np.save(f, rng.standard_normal((1, 2048)))
+    # no --rpm and a .npy says nothing: the stored 800 rpm is a placeholder, flagged as such
+    import_file(f, tmp_path / "u.mcap", fs_hz=8192.0)
+    md = ReplaySource(tmp_path / "u.mcap").metadata
+    assert md.operating_point_known is False and md.operating_point.speed_rpm == 800.0
+    capsys.readouterr()
+    assert main(["info", str(tmp_path / "u.mcap")]) == 0
+    out = capsys.readouterr().out
+    assert "operating point: unknown (not given at import)" in out and "800 rpm" not in out
+    assert main(["info", str(tmp_path / "u.mcap"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["run"]["operating_point_known"] is False
+    # a speed from the caller, or from the file's properties, is known
+    import_file(f, tmp_path / "k.mcap", fs_hz=8192.0, speed_rpm=650.0)
+    md = ReplaySource(tmp_path / "k.mcap").metadata
+    assert md.operating_point_known is True and md.operating_point.speed_rpm == 650.0
+    assert main(["info", str(tmp_path / "k.mcap")]) == 0
+    assert ", 650 rpm, 165 N m," in capsys.readouterr().out
+    t = tmp_path / "p.tdms"
+    with TdmsWriter(t) as w:
+        w.write_segment([RootObject({"speed_rpm": 1100.0}), ChannelObject("G", "a", np.ones(64))])
+    import_file(t, tmp_path / "p.mcap", fs_hz=1000.0)
+    md = ReplaySource(tmp_path / "p.mcap").metadata
+    assert md.operating_point_known is True and md.operating_point.speed_rpm == 1100.0
+
+
+def test_recordings_without_the_flag_read_as_known(
+    tmp_path: Path, rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A file written before ``operating_point_known`` existed has no such key: it reads True."""
+    real = ms.run_record
+
+    def old_run_record(metadata: RunMetadata) -> dict[str, str]:
+        record = real(metadata)
+        del record["operating_point_known"]  # what the writer produced before the field
+        return record
+
+    monkeypatch.setattr(ms, "run_record", old_run_record)
+    f = tmp_path / "arr.npy"
+    np.save(f, rng.standard_normal((1, 1024)))
+    import_file(f, tmp_path / "old.mcap", fs_hz=8192.0)  # would be False if it were stored
+    monkeypatch.undo()
+    src = ReplaySource(tmp_path / "old.mcap")
+    assert src.metadata.operating_point_known is True
+    assert src.metadata.operating_point.speed_rpm == 800.0  # the rest is read unchanged
+    # and the record parser itself defaults the absent key
+    record = real(RunMetadata(source="x", operating_point_known=False))
+    assert ms.parse_run_record(record).operating_point_known is False
+    del record["operating_point_known"]
+    assert ms.parse_run_record(record) == RunMetadata(source="x")

@@ -74,8 +74,13 @@ def describe(info: Any) -> list[str]:
     events = ", ".join(f"{k} {n}" for k, n in sorted(info.events_by_kind.items())) or "none"
     lines += [
         f"  events    {events}",
-        f"  run       {run.fault}, {op.speed_rpm:g} rpm, {op.load_torque_nm:g} N m, "
-        f"{gp.teeth_pinion}/{gp.teeth_gear} teeth, module {gp.module_m * 1e3:g} mm, "
+        f"  run       {run.fault}, "
+        + (
+            f"{op.speed_rpm:g} rpm, {op.load_torque_nm:g} N m, "
+            if run.operating_point_known
+            else "operating point: unknown (not given at import), "
+        )
+        + f"{gp.teeth_pinion}/{gp.teeth_gear} teeth, module {gp.module_m * 1e3:g} mm, "
         f"seed {run.seed}, source {run.source}" + (f", id {run.run_id}" if run.run_id else ""),
     ]
     if run.operator_note:
