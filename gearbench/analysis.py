@@ -73,7 +73,7 @@ def analyze_source(
         for block in source.blocks():
             yield block.data
 
-    return analyze(
+    result = analyze(
         samples(),
         fs_hz=stream.fs_hz,
         channel_names=stream.channel_names,
@@ -81,6 +81,31 @@ def analyze_source(
         teeth_gear=zg,
         nominal_rpm=nominal,
         settings=s,
+    )
+    note = truncation_warning(source, result.n_samples / stream.fs_hz)
+    if note:
+        result = dataclasses.replace(result, warnings=(*result.warnings, note))
+    return result
+
+
+def truncation_warning(source: Source, analysed_s: float) -> str | None:
+    """The warning for a replayed recording without footer (None for a complete one).
+
+    Uses what :class:`acquisition.replay.ReplaySource` reports after its blocks were read:
+    ``truncated`` and ``scan`` (readable bytes of the file).
+    """
+    if not getattr(source, "truncated", False):
+        return None
+    scan = getattr(source, "scan", None)
+    where = (
+        f" (the readable {scan.bytes_read} of its {scan.bytes_total} bytes)"
+        if scan is not None and getattr(scan, "bytes_total", 0) > 0
+        else ""
+    )
+    return (
+        f"recording is truncated: analysed {analysed_s:.3f} s of a file without footer{where}; "
+        "the recorder did not finish, so the rest of the run is missing "
+        "('gearbench recover' rewrites it as a valid file)"
     )
 
 

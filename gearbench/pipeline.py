@@ -653,7 +653,7 @@ def _validate(
             for ca in analysis.channels
         },
         "models": {r.name: r.summary for r in runs},
-        "warnings": validation_warnings(analysis, metadata),
+        "warnings": list(analysis.warnings) + validation_warnings(analysis, metadata),
     }
     return JobResult(
         run_id=run_id or metadata.run_id or path.stem,

@@ -243,3 +243,30 @@ def test_settings_round_trip_through_toml_and_reject_bad_values() -> None:
         AnalysisSettings(machine_class="V")  # type: ignore[arg-type]
     with pytest.raises(ProcessingError, match=r"ser_pairs must be in 0..n_sidebands \(1\)"):
         AnalysisSettings(n_sidebands=1, ser_pairs=3)
+
+
+def test_a_truncated_recording_is_analysed_with_a_warning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], two_channels: np.ndarray
+) -> None:
+    recording = pytest.importorskip("acquisition.recording")
+    from acquisition.replay import ReplaySource, inspect
+    from gearbench.analysis import analyze_recording
+
+    full = tmp_path / "run.mcap"
+    recording.record(_source(two_channels), full)
+    assert not any("truncated" in w for w in analyze_recording(full).warnings)
+    cut = tmp_path / "cut.mcap"
+    data = full.read_bytes()
+    cut.write_bytes(data[: int(0.6 * len(data))])  # the recorder died: no footer
+    info = inspect(cut)
+    assert info.status == "truncated"
+    res = analyze_recording(cut)
+    # what the analysis saw is what the replay recovered (exact: the same blocks)
+    assert res.n_samples == info.n_samples < two_channels.shape[1]
+    [note] = [w for w in res.warnings if w.startswith("recording is truncated")]
+    assert f"analysed {info.n_samples / FS:.3f} s" in note
+    assert f"readable {info.scan.bytes_read} of its {int(0.6 * len(data))} bytes" in note
+    with ReplaySource(cut) as src:  # analyze_source on the replay says the same
+        assert note in analyze_source(src).warnings
+    assert main(["analyze", str(cut)]) == 0
+    assert f"warning: {note}" in capsys.readouterr().out

@@ -260,3 +260,24 @@ def test_a_run_up_is_flagged_as_not_validated_by_steady_state_models(tmp_path: P
     warnings = res.to_dict()["summary"]["warnings"]
     assert any("a run-up is not validated" in w for w in warnings)
     assert "warning: speed varies" in format_summary(res)
+
+
+def test_a_truncated_recording_is_validated_with_a_warning_in_json_and_report(
+    healthy: JobResult, tmp_path: Path
+) -> None:
+    from acquisition.replay import inspect
+
+    data = healthy.recording.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(0.6 * len(data))])  # the recorder died: no footer
+    info = inspect(cut)
+    assert info.status == "truncated"
+    res = validate_recording(cut, out_dir=tmp_path / "v")
+    # the warning names the recovered duration (what the replay could read)
+    expected = f"recording is truncated: analysed {info.duration_s:.3f} s"
+    assert info.duration_s < DURATION_S
+    assert any(w.startswith(expected) for w in res.to_dict()["summary"]["warnings"])
+    assert f"warning: {expected}" in format_summary(res)
+    report = json.loads(res.files["json"].read_text())
+    assert any(w.startswith(expected) for w in report["warnings"])
+    assert expected in res.files["html"].read_text()
