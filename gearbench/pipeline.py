@@ -666,6 +666,25 @@ def _validate(
     )
 
 
+def make_output_folder(out: Path) -> None:
+    """Create the output folder ``out`` (and its parents) before any stage runs.
+
+    Raises
+    ------
+    UsageError
+        ``out`` exists and is not a folder.
+    OSError
+        It cannot be created (read-only or missing parent, a file in its path, permissions).
+    """
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"the output folder (-o) must be a folder, got the existing file {out}")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise OSError(exc.errno, f"cannot create the output folder ({why})", str(out)) from None
+
+
 def validate_recording(
     path: str | Path,
     *,
@@ -693,6 +712,7 @@ def validate_recording(
     if missing:
         raise StagesNotBuilt(f"stages not built yet: {', '.join(missing)}")
     out = Path(out_dir) if out_dir is not None else Path("out") / p.stem
+    make_output_folder(out)  # before any stage: a bad -o fails at once, not after the models
     total = 3 + int(report) + len(models) + int(calibrate) + int(rerun)
     stages = _Stages(progress, total)
     return _validate(
@@ -719,6 +739,7 @@ def run_main_job(config: RunConfig | None = None, *, progress: Progress | None =
     from models.geometry import OperatingPoint
 
     out = cfg.out_dir if cfg.out_dir is not None else Path("out") / cfg.run_id
+    make_output_folder(out)
     rec_dir = cfg.out_dir if cfg.out_dir is not None else cfg.recordings_dir
     rec_dir.mkdir(parents=True, exist_ok=True)
     rec_path = rec_dir / f"{cfg.run_id}.mcap"

@@ -281,3 +281,23 @@ def test_a_truncated_recording_is_validated_with_a_warning_in_json_and_report(
     report = json.loads(res.files["json"].read_text())
     assert any(w.startswith(expected) for w in report["warnings"])
     assert expected in res.files["html"].read_text()
+
+
+def test_validate_checks_the_output_folder_before_any_stage(
+    healthy: JobResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from gearbench.errors import UsageError
+
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    started: list[str] = []
+    for out, why in (
+        (a_file, f"must be a folder, got the existing file {a_file}"),
+        (a_file / "sub", f"cannot create the output folder (Not a directory): {a_file / 'sub'}"),
+    ):
+        assert main(["validate", str(healthy.recording), "-o", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and why in err[0]
+        with pytest.raises((OSError, UsageError)):
+            validate_recording(healthy.recording, out_dir=out, progress=started.append)
+    assert started == []  # no stage ran
