@@ -593,3 +593,30 @@ def test_viewer_uses_the_shared_die_with_parent_helper() -> None:
     import gearbench.viz.viewer
 
     assert gearbench.viz.viewer._die_with_parent is gearbench.browser._die_with_parent
+
+
+def test_view_cli_connect_to_a_closed_port_fails_fast_naming_the_url(
+    recording: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from gearbench.viz.viewer import free_port
+
+    url = f"rerun+http://127.0.0.1:{free_port()}/proxy"  # bound and released: nothing listens
+    rc = cli_main(["view", str(recording), "--connect", url, "--model", "none", "--no-analysis"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1  # one line: no rerun WARN/ERROR lines either
+    assert f"cannot connect to the Rerun viewer at {url}" in err and "internal" not in err
+
+
+def test_view_cli_save_to_an_unwritable_path_is_one_line(
+    recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a directory\n")
+    out = blocker / "x.rrd"
+    rc = cli_main(["view", str(recording), "--save", str(out), "--model", "none", "--no-analysis"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert f"--save {out}: cannot create the file" in err and "internal" not in err
+    assert blocker.read_text() == "not a directory\n"  # nothing was written in its place

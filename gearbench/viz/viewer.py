@@ -29,6 +29,10 @@ from gearbench.errors import GearbenchError, UsageError
 LOOPBACK = "127.0.0.1"
 DEFAULT_GRPC_PORT = 9876
 DEFAULT_WEB_PORT = 9090
+CONNECT_TIMEOUT_S = 5.0
+"""How long ``--connect`` waits for the viewer's TCP port before giving up (s)."""
+FLUSH_TIMEOUT_S = 60.0
+"""The longest wait for the sinks to take the last data when a recording is closed (s)."""
 
 
 class ViewerError(GearbenchError, RuntimeError):
@@ -233,6 +237,48 @@ class Sinks:
         return bool(self.save or self.connect or self.serve or self.spawn)
 
 
+def check_reachable(url: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """:class:`ViewerError` naming ``url`` unless its host accepts a TCP connection in time.
+
+    A Rerun ``GrpcSink`` to a port where nothing listens retries without end (and a flush
+    then waits for ever), so ``--connect`` is checked before anything is logged.
+    """
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url.split("+", 1)[1] if url.startswith("rerun+") else url)
+    try:
+        host, port = parts.hostname or LOOPBACK, parts.port or DEFAULT_GRPC_PORT
+    except ValueError as exc:  # a port that is not a number
+        raise UsageError(f"--connect {url}: {exc}") from None
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        why = "timed out" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
+        why = f"{why}; waited at most {timeout_s:g} s"
+        raise ViewerError(
+            f"cannot connect to the Rerun viewer at {url} ({why}): "
+            "start one there (rerun --serve-grpc, or gearbench view --serve) or fix the URL"
+        ) from None
+
+
+def check_writable(path: Path) -> None:
+    """:class:`UsageError` naming ``path`` unless an ``.rrd`` file can be created there.
+
+    Creates the parent directories; a probe file that did not exist before is removed again.
+    """
+    existed = path.exists()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "ab"):
+            pass
+    except OSError as exc:
+        raise UsageError(f"--save {path}: cannot create the file ({exc.strerror or exc})") from None
+    if not existed:
+        with contextlib.suppress(OSError):
+            path.unlink()
+
+
 def open_recording(
     application_id: str,
     recording_id: str,
@@ -249,9 +295,10 @@ def open_recording(
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
     targets: list[object] = []
     if sinks.save is not None:
-        sinks.save.parent.mkdir(parents=True, exist_ok=True)
+        check_writable(sinks.save)
         targets.append(rr.FileSink(str(sinks.save)))
     if sinks.connect is not None:
+        check_reachable(sinks.connect)
         targets.append(rr.GrpcSink(sinks.connect))
     if sinks.serve:
         if viewer is None:
@@ -271,6 +318,6 @@ def open_recording(
 
 def close_recording(rec: rr.RecordingStream) -> None:
     """Flush every sink and close the recording (writes the ``.rrd`` footer)."""
-    with contextlib.suppress(Exception):
-        rec.flush()
+    with contextlib.suppress(Exception):  # a viewer that went away: bounded, not for ever
+        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
     rec.disconnect()

@@ -58,7 +58,14 @@ def run(args: argparse.Namespace) -> int:
     from gearbench.viz.logger import ViewSettings
     from gearbench.viz.models import model_names, run_models, sensor_lines
     from gearbench.viz.offline import log_recording
-    from gearbench.viz.viewer import WebViewer, has_display, no_display_hint
+    from gearbench.viz.viewer import (
+        Sinks,
+        WebViewer,
+        check_reachable,
+        check_writable,
+        has_display,
+        no_display_hint,
+    )
 
     rec_path: Path = args.recording
     if not rec_path.exists():
@@ -71,6 +78,11 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--save needs a file name (OUT.rrd), got the directory {args.save}")
     if args.max_points is not None and args.max_points < 2:
         raise UsageError(f"--max-points must be an integer >= 2, got {args.max_points}")
+    if args.save is not None:
+        check_writable(args.save)  # before the models run and before rerun opens the file
+    if args.connect is not None:
+        Sinks(connect=args.connect)  # the URL's form
+        check_reachable(args.connect)
     spawn = False
     if not (args.save or args.serve or args.connect):
         if not has_display():
