@@ -354,7 +354,9 @@ def model_summary(response: Response | None = None, steady: Any = None) -> dict[
     """Seed-style model quantities: mean forces (N), fluctuation (%), DOF p-p (um, rad).
 
     From a time response when given (its last 20 mesh periods), else from a steady state
-    (``steady.to_response()``).
+    (``steady.to_response()``). For a contact response the mean forces are the exact time
+    means of :func:`models.contact.mean_forces` over that window (the sampled means alias the
+    impulsive pair forces); the fluctuation is from the samples.
     """
     resp = response
     if resp is None and steady is not None:
@@ -367,6 +369,13 @@ def model_summary(response: Response | None = None, steady: Any = None) -> dict[
             resp = resp.last_periods(n_per)
     out: dict[str, float] = {}
     forces = resp.mesh_force_summary()
+    if response is not None and response.model == "contact" and resp.n_samples > 1:
+        # Contact pair forces are impulsive (pair entry/exit): means of output samples at a
+        # fixed number per mesh period alias (+2 % at 32 per period); use the exact time means
+        # the integrator carries, over the same window.
+        from models.contact import mean_forces
+
+        forces = {**forces, **mean_forces(response, float(resp.t_s[0]))}
     out["F_t mean (N)"] = forces["tangential_mean"]
     out["F_r mean (N)"] = forces["radial_mean"]
     out["F_total mean (N)"] = forces["total_mean"]

@@ -187,3 +187,25 @@ def test_calibration_on_a_recording_made_with_other_parameters(tmp_path: Path) -
     assert cal["score_before"]["overall"] == "fail"
     assert cal["score_after"]["overall"] == "pass"
     assert math.isfinite(cal["parameters"][0]["std"])
+
+
+def test_contact_model_summary_mean_forces_are_exact_time_means() -> None:
+    from gearbench.predict import model_summary
+    from models.contact import ContactParams, mean_forces, simulate_contact
+    from models.geometry import GearPair, OperatingPoint
+
+    pair, op = GearPair(), OperatingPoint(speed_rpm=800.0, load_torque_nm=165.0)
+    f_m = pair.mesh_frequency_hz(op.speed_rpm)
+    # as the run/validate contact stage: 32 output samples per mesh period
+    resp = simulate_contact(pair, op, ContactParams(), duration_s=0.1, out_step_s=1 / (32 * f_m))
+    s = model_summary(response=resp)
+    # the same window as the summary (its last 20 mesh periods): the exact integrals
+    exact = mean_forces(resp, float(resp.last_periods(20).t_s[0]))
+    assert s["F_p mean (N)"] == exact["normal_mean"]
+    assert s["F_t mean (N)"] == exact["tangential_mean"]
+    # torque balance of the gear: mean F_t = T / r_g; with friction the contact is off the
+    # pitch point (about 0.4 %, as in tests/test_contact.py), acceptance 1 %. The sampled mean
+    # at 32 points per period aliases the impulsive pair forces to +2.2 %: it fails this.
+    target = op.load_torque_nm / pair.pitch_radius_gear_m
+    assert abs(s["F_t mean (N)"] / target - 1) < 0.01
+    assert abs(resp.last_periods(20).mesh_force_summary()["tangential_mean"] / target - 1) > 0.01
