@@ -20,6 +20,14 @@ from acquisition.source import Source
 from gearbench.errors import UsageError
 from processing.analysis import AnalysisResult, AnalysisSettings, analyze
 
+TRUNCATED_NOTE = "recording is truncated: "
+GAPS_NOTE = "the recording has "
+
+
+def recording_warnings(result: AnalysisResult) -> list[str]:
+    """The warnings about the recording itself (truncated file, lost blocks) in ``result``."""
+    return [w for w in result.warnings if w.startswith((TRUNCATED_NOTE, GAPS_NOTE))]
+
 
 def _positive_int(name: str, value: int | None) -> None:
     if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
@@ -103,7 +111,7 @@ def truncation_warning(source: Source, analysed_s: float) -> str | None:
         else ""
     )
     return (
-        f"recording is truncated: analysed {analysed_s:.3f} s of a file without footer{where}; "
+        f"{TRUNCATED_NOTE}analysed {analysed_s:.3f} s of a file without footer{where}; "
         "the recorder did not finish, so the rest of the run is missing "
         "('gearbench recover' rewrites it as a valid file)"
     )
@@ -137,7 +145,7 @@ def analyze_recording(
         gaps = tuple(getattr(src, "gaps", ()) or ())
     if gaps:
         note = (
-            f"the recording has {len(gaps)} gap(s) (lost blocks); the analysis joined the "
+            f"{GAPS_NOTE}{len(gaps)} gap(s) (lost blocks); the analysis joined the "
             "recovered blocks back to back"
         )
         result = dataclasses.replace(result, warnings=(*result.warnings, note))

@@ -540,7 +540,7 @@ def _validate(
     run_id: str | None = None,
     report: bool = True,
 ) -> JobResult:
-    from gearbench.analysis import analyze_recording
+    from gearbench.analysis import analyze_recording, recording_warnings
     from gearbench.report import write_report
 
     with stages.stage("replay + analysis"):
@@ -653,7 +653,7 @@ def _validate(
             for ca in analysis.channels
         },
         "models": {r.name: r.summary for r in runs},
-        "warnings": list(analysis.warnings) + validation_warnings(analysis, metadata),
+        "warnings": recording_warnings(analysis) + validation_warnings(analysis, metadata),
     }
     return JobResult(
         run_id=run_id or metadata.run_id or path.stem,
