@@ -52,7 +52,9 @@ def analyze_source(
     teeth_pinion, teeth_gear : int, optional
         Default: ``source.metadata.gear_pair``.
     rpm : float, optional
-        Nominal pinion speed (rpm) to search around. Default: the metadata's operating point.
+        Nominal pinion speed (rpm) to search around. Default: the metadata's operating point,
+        unless the metadata says it is not known (``operating_point_known`` False, an import
+        without ``--rpm``): then the speed is searched as with ``search_speed``.
     settings : AnalysisSettings, optional
         Default settings, with the clipping levels taken from the channels' full scale.
     search_speed : bool
@@ -69,7 +71,8 @@ def analyze_source(
     zp = teeth_pinion if teeth_pinion is not None else meta.gear_pair.teeth_pinion
     zg = teeth_gear if teeth_gear is not None else meta.gear_pair.teeth_gear
     nominal: float | None = rpm if rpm is not None else meta.operating_point.speed_rpm
-    if search_speed:
+    # an import without --rpm stores placeholder speeds: search the signal, as search_speed
+    if search_speed or (rpm is None and not getattr(meta, "operating_point_known", True)):
         nominal = None
     s = settings or AnalysisSettings()
     if not s.clip_levels_m_s2:

@@ -165,11 +165,14 @@ def test_too_short_for_the_resolution_says_how_long(two_channels: np.ndarray) ->
         _analyze(two_channels[:, : int(2 * FS)], 8192)
 
 
-def _source(x: np.ndarray) -> ArraySource:
+def _source(x: np.ndarray, rpm: float = 800.0, *, known: bool = True) -> ArraySource:
     chans = tuple(ChannelInfo(n, unit="m/s^2") for n in ("pinion_x", "pinion_y"))
     stream = StreamDescription(fs_hz=FS, channels=chans)
     meta = RunMetadata(
-        operating_point=OperatingPoint(speed_rpm=800.0), gear_pair=GearPair(), source="array"
+        operating_point=OperatingPoint(speed_rpm=rpm),
+        gear_pair=GearPair(),
+        source="array",
+        operating_point_known=known,
     )
     return ArraySource(x, stream, meta, block_size=3000)
 
@@ -270,3 +273,21 @@ def test_a_truncated_recording_is_analysed_with_a_warning(
         assert note in analyze_source(src).warnings
     assert main(["analyze", str(cut)]) == 0
     assert f"warning: {note}" in capsys.readouterr().out
+
+
+def test_an_unknown_operating_point_is_searched_not_trusted(two_channels: np.ndarray) -> None:
+    # an import without --rpm: the stored 1500 rpm is a placeholder; the signal runs at 800 rpm
+    with _source(two_channels, 1500.0, known=False) as src:
+        res = analyze_source(src)
+    assert res.nominal_rpm is None
+    # the same as an explicit search (same samples, same code: to rounding, 1e-9)
+    with _source(two_channels, 1500.0) as src:
+        searched = analyze_source(src, search_speed=True)
+    assert res.speed_rpm == pytest.approx(searched.speed_rpm, rel=1e-9)
+    assert res.speed_rpm == pytest.approx(800.0, rel=5e-4)  # as the search test above
+    # a speed the caller gives is still used as the nominal
+    with _source(two_channels, 1500.0, known=False) as src:
+        assert analyze_source(src, rpm=800.0).nominal_rpm == 800.0
+    # with the flag True the stored speed is trusted (and here it is wrong)
+    with _source(two_channels, 1500.0) as src:
+        assert analyze_source(src).nominal_rpm == 1500.0
