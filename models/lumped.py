@@ -966,6 +966,11 @@ def _rigid_drift(
     return mean, slope, curv
 
 
+MAX_RK4_STEPS = 30_000_000
+"""Most RK4 steps one :func:`simulate` run may take (its fine-step drift record alone is
+16 bytes a step, and the numba kernel makes about 1.5e6 steps/s on one core)."""
+
+
 def simulate(
     pair: GearPair,
     op: OperatingPoint,
@@ -994,6 +999,8 @@ def simulate(
         As for :func:`steady_state`.
     duration_s : float
         Simulated time (s), > 0; the response has round(duration_s / out_step_s) samples.
+        At most :data:`MAX_RK4_STEPS` integration steps (a :class:`ParameterError` names the
+        longest allowed duration).
     out_step_s : float
         Output sample interval (s), > 0.
     steps_per_period : int
@@ -1031,6 +1038,14 @@ def simulate(
     dt_max = min(1.0 / (f_m * steps_per_period), 0.5 / omega_max)
     n_sub = max(1, math.ceil(out_step_s / dt_max * (1.0 - 1e-12)))
     dt = out_step_s / n_sub
+    n_steps = n_sub * (n_out - 1)
+    require(
+        n_steps <= MAX_RK4_STEPS,
+        "duration_s",
+        duration_s,
+        f"<= {MAX_RK4_STEPS * dt:.3g} s at {op.speed_rpm:g} rpm (at most {MAX_RK4_STEPS:.0e} RK4 "
+        f"steps of {dt:.3g} s; this run needs {n_steps:.3g})",
+    )
     rbp, rbg = sys_.base_radii_m
     p_vec = np.array([0.0, 0.0, ss.input_torque_nm / rbp, 0.0, 0.0, -op.load_torque_nm / rbg])
     r = np.array([1.0, 1.0, rbp, 1.0, 1.0, rbg])
@@ -1096,7 +1111,7 @@ def simulate(
         info={
             "integrator": "RK4 fixed step (numba)",
             "dt_s": dt,
-            "n_steps": n_sub * (n_out - 1),
+            "n_steps": n_steps,
             "input_torque_nm": ss.input_torque_nm,
             "floquet_multiplier": ss.floquet_multiplier,
             "stiffness_model": sys_.params.stiffness_model,

@@ -112,3 +112,49 @@ def test_bad_params_file_names_the_key(tmp_path: Path, capsys: pytest.CaptureFix
     assert main(["simulate", "--params", str(p)]) == 2
     err = capsys.readouterr().err
     assert "unknown key(s) k_px" in err and "k_px_n_per_m" in err
+
+
+def test_high_speed_default_out_step_resolves_the_mesh(capsys: pytest.CaptureFixture[str]) -> None:
+    # 100000 rpm: f_m = 91.7 kHz; the old fixed 1e-4 s step sampled it 0.1 times a period and
+    # the window means were 12 % off the torque balance
+    out = _json(
+        capsys, "simulate", "--rpm", "1e5", "--duration", "0.005", "--friction", "0", "--json"
+    )
+    f_m = GearPair().mesh_frequency_hz(1e5)
+    # the summary window (20 periods) holds >= 20 * 12 samples
+    assert out["window_s"] >= 20 / f_m * (1 - 1e-9)
+    # frictionless: F_t is the static torque balance (same 0.5 % acceptance as at 800 rpm)
+    assert_allclose(out["mesh_force_n"]["tangential_mean"], 2200.0, rtol=5e-3)
+
+
+def test_too_coarse_out_step_and_too_many_samples_are_one_line_errors(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import warnings
+
+    largest = 1.0 / (12 * GearPair().mesh_frequency_hz(1e5))  # 12 samples per mesh period
+    assert main(["simulate", "--rpm", "1e5", "--out-step", "1e-4", "--duration", "0.01"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out-step must be in (0, " in err[0]
+    assert f"{largest:.3g}] s" in err[0] and "got 0.0001" in err[0]
+    # the seed bench at the old default step is still valid, explicit or not
+    assert main(["simulate", "--out-step", "1e-4", "--duration", "0.1"]) == 0
+    capsys.readouterr()
+    for rpm in ("1e6", "1e9"):  # were IndexError + RuntimeWarnings, and MemoryError
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            assert main(["simulate", "--rpm", rpm]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "output samples" in err[0] and "use --duration <= " in err[0]
+
+
+def test_library_bounds_the_rk4_steps() -> None:
+    from models import OperatingPoint
+    from models.errors import ParameterError
+    from models.lumped import MAX_RK4_STEPS, simulate
+
+    # 1e6 rpm for 1 s needs >= 64 steps per mesh period: 64 * 9.2e5 = 5.9e7 > MAX_RK4_STEPS
+    op = OperatingPoint(speed_rpm=1e6, load_torque_nm=165.0)
+    assert 64 * GearPair().mesh_frequency_hz(1e6) > MAX_RK4_STEPS
+    with pytest.raises(ParameterError, match=r"duration_s must be <= .* RK4 steps"):
+        simulate(GearPair(), op, duration_s=1.0, out_step_s=1e-4)

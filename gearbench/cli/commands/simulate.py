@@ -12,6 +12,15 @@ HELP = "simulate the gear pair at an operating point (lumped 6-DOF or tooth-cont
 ORDER = 50
 
 STIFFNESS_MODELS = ("harmonic", "rectangular", "rectangular_fourier", "iso6336")
+DEFAULT_OUT_STEP_S = 1e-4
+MIN_POINTS_PER_MESH_PERIOD = 12
+"""Fewest output samples per mesh period: coarser sampling aliases the mesh-frequency force
+ripple into the window means (at 100000 rpm and 1e-4 s, F_t was 12 % off torque balance). The
+seed bench's 800 rpm at the default 1e-4 s has 13.6."""
+AUTO_POINTS_PER_MESH_PERIOD = 16
+"""Samples per mesh period of the default ``--out-step`` when 1e-4 s would be too coarse."""
+MAX_OUT_SAMPLES = 2_000_000
+"""Most output samples (``--duration / --out-step``): about 0.5 kB each in memory."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,7 +32,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--duration", type=float, default=1.0, help="simulated time (s, default 1.0)"
     )
     parser.add_argument(
-        "--out-step", type=float, default=1e-4, help="output sample interval (s, default 1e-4)"
+        "--out-step",
+        type=float,
+        default=None,
+        metavar="S",
+        help=f"output sample interval (s); at least {MIN_POINTS_PER_MESH_PERIOD} samples per "
+        f"mesh period are required (default {DEFAULT_OUT_STEP_S:g} s, or "
+        f"1/({AUTO_POINTS_PER_MESH_PERIOD} f_m) where that is too coarse)",
     )
     parser.add_argument(
         "--model",
@@ -159,6 +174,33 @@ def _summary(resp: Any, args: argparse.Namespace, extra: dict[str, Any]) -> dict
     }
 
 
+def _out_step(out_step: float | None, f_m: float, duration_s: float) -> float:
+    """The output interval (s): ``out_step`` checked, or the default for mesh frequency ``f_m``.
+
+    At least :data:`MIN_POINTS_PER_MESH_PERIOD` samples per mesh period and at most
+    :data:`MAX_OUT_SAMPLES` samples, else :class:`UsageError` naming the allowed values.
+    """
+    from gearbench.errors import UsageError
+
+    largest = 1.0 / (MIN_POINTS_PER_MESH_PERIOD * f_m)
+    if out_step is None:
+        ok = largest >= DEFAULT_OUT_STEP_S
+        out_step = DEFAULT_OUT_STEP_S if ok else 1.0 / (AUTO_POINTS_PER_MESH_PERIOD * f_m)
+    elif not (math.isfinite(out_step) and 0 < out_step <= largest):
+        raise UsageError(
+            f"--out-step must be in (0, {largest:.3g}] s at {f_m:.4g} Hz mesh frequency (at least "
+            f"{MIN_POINTS_PER_MESH_PERIOD} samples per mesh period), got {out_step:g}"
+        )
+    n_out = round(duration_s / out_step)
+    if n_out > MAX_OUT_SAMPLES:
+        raise UsageError(
+            f"--duration {duration_s:g} s at --out-step {out_step:.3g} s is {n_out:.3g} output "
+            f"samples, more than {MAX_OUT_SAMPLES:.0e}: use --duration <= "
+            f"{MAX_OUT_SAMPLES * out_step:.3g} s"
+        )
+    return out_step
+
+
 def run(args: argparse.Namespace) -> int:
     from gearbench.cli.output import print_json
     from gearbench.errors import UsageError
@@ -178,6 +220,8 @@ def run(args: argparse.Namespace) -> int:
             f"--periods {args.periods} at {f_m:.1f} Hz needs --duration >= "
             f"{2 * args.periods / f_m:.3g} s (half the run is left for the start-up transient)"
         )
+    if args.method == "time":
+        args.out_step = _out_step(args.out_step, f_m, args.duration)
     extra: dict[str, Any]
     if args.model == "contact":
         resp, extra = _contact_response(args, pair, op)
