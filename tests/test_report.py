@@ -114,3 +114,57 @@ def test_condition_metrics_name_their_units(job: JobResult) -> None:
     assert len(in_table) > 20  # the table is made of feature-table metrics
     assert all(rows[n] == units[n] for n in in_table)
     assert rows["velocity_rms"] == "m/s" and rows["accel_kurtosis"] == "1"
+
+
+def _sideband_spectrum() -> SpectrumView:
+    # 800 rpm pinion (13.333 Hz), 55 teeth: h1 at 733.33 Hz with +-1..3p and +-1g sidebands
+    fp, fg = 800.0 / 60, 800.0 / 60 * 55 / 75
+    h1 = 55 * fp
+    f = np.arange(0.0, 4096.0 + 0.125, 0.25)
+    a = np.full_like(f, 1e-3)
+    lines = [("h1", h1, 2.0)]
+    sbs = [(f"h1{k:+d}p", h1 + k * fp, 0.1 / abs(k)) for k in (-3, -2, -1, 1, 2, 3)]
+    sbs += [(f"h1{k:+d}g", h1 + k * fg, 0.05) for k in (-1, 1)]
+    for _, fl, al in lines + sbs:
+        a[np.argmin(abs(f - fl))] = al
+    model = {"lumped": (("h1", h1, 1.9), ("h1+1p", h1 + fp, 0.09), ("h2", 2 * h1, 0.5))}
+    return SpectrumView("pinion_x", f, a, tuple(lines), tuple(sbs), model)
+
+
+def test_spectra_have_a_zoom_on_h1_with_the_sidebands() -> None:
+    from gearbench.report.html import ZOOM_ORDERS, spectra_figure, zoom_window
+
+    sp = _sideband_spectrum()
+    fp, h1 = 800.0 / 60, 55 * 800.0 / 60
+    lo, hi = zoom_window(sp) or (0.0, 0.0)
+    # the shaft rate from the sideband spacing is exact here (lines placed at exact offsets)
+    assert lo == pytest.approx(h1 - (ZOOM_ORDERS + 0.5) * fp, rel=1e-12)
+    assert hi == pytest.approx(h1 + (ZOOM_ORDERS + 0.5) * fp, rel=1e-12)
+    fig = spectra_figure([sp, SpectrumView("gear_x", sp.freqs_hz, sp.amplitude_m_s2, sp.harmonics)])
+    try:
+        full, zoom, _, no_sb = fig.axes
+        assert zoom.get_xlim() == pytest.approx((lo, hi))
+        # the zoom shows every bin in the window (no decimation): 0.25 Hz bins
+        measured = zoom.lines[0]
+        x = np.asarray(measured.get_xdata())
+        n_bins = int(np.sum((sp.freqs_hz >= lo) & (sp.freqs_hz <= hi)))
+        assert x.size == n_bins and np.all(np.diff(x) == 0.25)
+        # markers: all 8 detected sidebands, and the model lines inside the window (h1, h1+1p)
+        marked = {
+            round(float(v), 6)
+            for ln in zoom.lines[1:]
+            for v in np.atleast_1d(ln.get_xdata())
+            if lo <= float(v) <= hi
+        }
+        assert {round(s[1], 6) for s in sp.sidebands} <= marked
+        assert round(h1 + fp, 6) in marked and round(h1, 6) in marked
+        assert {t.get_text() for t in zoom.texts} >= {"+1p", "-3p", "+1g", "h1"}
+        # the full spectrum is decimated to ~3000 points and keeps its 0-4096 Hz range
+        assert full.lines[0].get_xdata().size <= 3000
+        # without pinion sidebands there is no shaft rate to scale the zoom: said, not guessed
+        assert not no_sb.axison
+        assert [t.get_text() for t in no_sb.texts] == ["no pinion sidebands detected"]
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)

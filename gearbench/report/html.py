@@ -11,6 +11,7 @@ import html
 import io
 import json
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -104,8 +105,111 @@ def _peak_decimate(
     return f[idx], a[idx]
 
 
-def plot_spectra(spectra: Sequence[SpectrumView]) -> str:
-    """Averaged spectra with harmonics, sidebands and model lines, as base64 PNG."""
+ZOOM_ORDERS = 5.0  # half-width of the zoom panel around h1, in pinion shaft orders
+_SIDEBAND_LABEL = re.compile(r"^h(\d+)([+-]\d+)([pg])$")
+
+
+def pinion_rate_from_sidebands(sp: SpectrumView) -> float | None:
+    """The pinion shaft rate (Hz) the detected sidebands of ``sp`` are spaced at, if any.
+
+    Sideband labels are ``h<harmonic><offset><p|g>`` (e.g. ``h1-2p``); the rate is the median
+    of |f_sideband - f_harmonic| / |offset| over the pinion sidebands.
+    """
+    harm = {label: f for label, f, _ in sp.harmonics}
+    rates = []
+    for label, f, _ in sp.sidebands:
+        m = _SIDEBAND_LABEL.match(label)
+        if m is None or m.group(3) != "p" or int(m.group(2)) == 0:
+            continue
+        fh = harm.get(f"h{m.group(1)}")
+        if fh is not None:
+            rates.append(abs(f - fh) / abs(int(m.group(2))))
+    return float(np.median(rates)) if rates else None
+
+
+def zoom_window(sp: SpectrumView, orders: float = ZOOM_ORDERS) -> tuple[float, float] | None:
+    """Frequency range (Hz) of the zoom panel: h1 +- ``orders`` pinion orders (+ half an order).
+
+    None when h1 or the pinion sidebands (which give the shaft rate) were not detected.
+    """
+    h1 = next((f for label, f, _ in sp.harmonics if label == "h1"), None)
+    rate = pinion_rate_from_sidebands(sp)
+    if h1 is None or rate is None or not rate > 0:
+        return None
+    half = (orders + 0.5) * rate
+    return h1 - half, h1 + half
+
+
+def _draw_spectrum(
+    ax: Any, sp: SpectrumView, f: np.ndarray, a: np.ndarray, floor: float, labels: bool
+) -> None:
+    """Measured spectrum (f, a), detected harmonics and sidebands, and model lines on ``ax``."""
+    pos = a > 0
+    ax.semilogy(f[pos], a[pos], color="tab:blue", lw=0.7, label="measured (averaged)")
+    lo, hi = (float(f[0]), float(f[-1])) if f.size else (0.0, 0.0)
+    for i, (label, fh, amp) in enumerate(h for h in sp.harmonics if lo <= h[1] <= hi):
+        ax.axvline(fh, color="tab:red", lw=0.6, alpha=0.5)
+        ax.annotate(
+            label,
+            (fh, max(amp, floor)),
+            textcoords="offset points",
+            xytext=(3, 4),
+            fontsize=7,
+            color="tab:red",
+        )
+        ax.plot(
+            [fh],
+            [max(amp, floor)],
+            "o",
+            ms=4,
+            color="tab:red",
+            mfc="none",
+            label="mesh harmonics" if i == 0 else None,
+        )
+    sbs = [s for s in sp.sidebands if lo <= s[1] <= hi]
+    if sbs:
+        sa = [max(s[2], floor) for s in sbs]
+        ax.plot(
+            [s[1] for s in sbs], sa, "s", ms=3, color="tab:purple", mfc="none", label="sidebands"
+        )
+        if labels:
+            for (label, fs_, amp), y in zip(sbs, sa, strict=True):
+                if amp <= 3 * floor:
+                    continue  # not above the noise: marked, not labelled (labels would pile up)
+                ax.annotate(
+                    label[2:],  # the offset: "+1p", "-2g" (all sidebands here belong to h1)
+                    (fs_, y),
+                    textcoords="offset points",
+                    xytext=(0, 5),
+                    fontsize=6,
+                    color="tab:purple",
+                    ha="center",
+                )
+    for model, lines in sp.model_lines.items():
+        colour, marker = MODEL_STYLE.get(model, ("tab:gray", "o"))
+        # lines far below the measured noise floor cannot be seen in a measurement either
+        shown = [ln for ln in lines if ln[2] > floor / 3 and lo <= ln[1] <= hi]
+        if shown:
+            ax.plot(
+                [ln[1] for ln in shown],
+                [ln[2] for ln in shown],
+                marker,
+                ms=4,
+                color=colour,
+                ls="none",
+                label=f"{model} model",
+            )
+    ax.grid(alpha=0.3)
+    ax.set_ylim(bottom=max(floor / 10, 1e-6), top=float(a.max()) * 30 if a.size else None)
+
+
+def spectra_figure(spectra: Sequence[SpectrumView]) -> Any:
+    """The spectra figure: per channel the full spectrum and, right of it, a zoom on h1.
+
+    The zoom spans h1 +- :data:`ZOOM_ORDERS` pinion shaft orders at full resolution, where the
+    shaft-rate sidebands are visible (over 0-4096 Hz in ~1000 px one pixel is ~16 bins);
+    without detected pinion sidebands the panel says so.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -113,50 +217,42 @@ def plot_spectra(spectra: Sequence[SpectrumView]) -> str:
 
     n = len(spectra)
     fig, axes = plt.subplots(
-        n, 1, figsize=(11, 2.4 * n + 0.6), sharex=True, squeeze=False, layout="constrained"
+        n,
+        2,
+        figsize=(13, 2.4 * n + 0.6),
+        squeeze=False,
+        layout="constrained",
+        width_ratios=(2.4, 1.0),
     )
-    for ax, sp in zip(axes[:, 0], spectra, strict=True):
-        f, a = _peak_decimate(np.asarray(sp.freqs_hz), np.asarray(sp.amplitude_m_s2))
+    for row, sp in enumerate(spectra):
+        ax, zax = axes[row, 0], axes[row, 1]
+        if row:
+            ax.sharex(axes[0, 0])
+        full_f, full_a = np.asarray(sp.freqs_hz, dtype=float), np.asarray(sp.amplitude_m_s2)
+        f, a = _peak_decimate(full_f, full_a)
         pos = a > 0
-        ax.semilogy(f[pos], a[pos], color="tab:blue", lw=0.7, label="measured (averaged)")
         floor = float(np.median(a[pos])) if pos.any() else 1e-6
-        for i, (label, fh, amp) in enumerate(sp.harmonics):
-            ax.axvline(fh, color="tab:red", lw=0.6, alpha=0.5)
-            ax.annotate(
-                label,
-                (fh, max(amp, floor)),
-                textcoords="offset points",
-                xytext=(3, 4),
-                fontsize=7,
-                color="tab:red",
-            )
-            ax.plot(
-                [fh],
-                [max(amp, floor)],
-                "o",
-                ms=4,
-                color="tab:red",
-                mfc="none",
-                label="mesh harmonics" if i == 0 else None,
-            )
-        if sp.sidebands:
-            sf = [s[1] for s in sp.sidebands]
-            sa = [max(s[2], floor) for s in sp.sidebands]
-            ax.plot(sf, sa, "s", ms=3, color="tab:purple", mfc="none", label="sidebands")
-        for model, lines in sp.model_lines.items():
-            colour, marker = MODEL_STYLE.get(model, ("tab:gray", "o"))
-            # lines far below the measured noise floor cannot be seen in a measurement either
-            lf = [ln[1] for ln in lines if ln[2] > floor / 3]
-            la = [ln[2] for ln in lines if ln[2] > floor / 3]
-            if lf:
-                ax.plot(lf, la, marker, ms=4, color=colour, ls="none", label=f"{model} model")
+        _draw_spectrum(ax, sp, f, a, floor, labels=False)
         ax.set_ylabel(f"{sp.channel}\nm/s² (peak)")
-        ax.grid(alpha=0.3)
-        ax.set_ylim(bottom=max(floor / 10, 1e-6), top=float(a.max()) * 30 if a.size else None)
+        window = zoom_window(sp)
+        if window is None:
+            zax.text(0.5, 0.5, "no pinion sidebands detected", ha="center", va="center")
+            zax.set_axis_off()
+            continue
+        sel = (full_f >= window[0]) & (full_f <= window[1])
+        _draw_spectrum(zax, sp, full_f[sel], full_a[sel], floor, labels=True)
+        zax.set_xlim(*window)
+        zax.set_title(f"{sp.channel}: h1 ± {ZOOM_ORDERS:g} pinion orders", fontsize=8)
     axes[0, 0].legend(loc="upper right", fontsize=8, ncol=5, framealpha=0.9)
     axes[-1, 0].set_xlabel("frequency (Hz)")
+    axes[-1, 1].set_xlabel("frequency (Hz)")
     fig.suptitle("Averaged amplitude spectra (mesh harmonics and sidebands marked)", fontsize=11)
-    return _png(fig)
+    return fig
+
+
+def plot_spectra(spectra: Sequence[SpectrumView]) -> str:
+    """Averaged spectra with harmonics, sidebands and model lines, as base64 PNG."""
+    return _png(spectra_figure(spectra))
 
 
 def plot_errors(data: ReportData) -> str | None:
