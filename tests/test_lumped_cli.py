@@ -82,6 +82,7 @@ def test_modes_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert_allclose(f, modes(GearPair()).natural_frequencies_hz, rtol=1e-12)
     assert out["modes"][0]["dominant_dof"] == "rigid"
     assert_allclose(out["relative_to_seed"][1:5], 0.0, atol=1e-2)
+    assert out["relative_to_seed"][0] is None  # no relative error against the 0 Hz rigid mode
     fr = _json(capsys, "modes", "--with-friction", "--json")
     assert fr["friction"] is True
     assert_allclose(fr["natural_frequencies_hz"][3:5], f[3:5], rtol=1e-9)  # pure x modes

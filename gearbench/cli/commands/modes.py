@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     seed = list(SEED_TABLE2_HZ)
     out["seed_table2_hz"] = seed
     out["relative_to_seed"] = [
-        (f / s - 1.0) if s > 0 else (0.0 if f == 0 else None)
+        (f / s - 1.0) if s > 0 else None  # undefined against the 0 Hz rigid mode
         for f, s in zip(out["natural_frequencies_hz"], seed, strict=True)
     ]
     out["params"] = to_dict(params)
