@@ -22,7 +22,7 @@ import json
 import math
 import struct
 from dataclasses import dataclass
-from typing import Any, Final, NamedTuple
+from typing import Any, Final, Literal, NamedTuple
 
 import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
@@ -462,10 +462,16 @@ def run_record(metadata: RunMetadata) -> dict[str, str]:
     return dump_record(to_dict(metadata))
 
 
-def _build(cls: type[Any], name: str, record: dict[str, str], skip: tuple[str, ...] = ()) -> Any:
+def _build(
+    cls: type[Any],
+    name: str,
+    record: dict[str, str],
+    skip: tuple[str, ...] = (),
+    unknown: Literal["error", "ignore"] = "error",
+) -> Any:
     values = {k: v for k, v in load_record(name, record).items() if k not in skip}
     try:
-        return from_dict(cls, values, where=name)
+        return from_dict(cls, values, where=name, unknown=unknown)
     except (ModelError, ValueError, TypeError, KeyError) as exc:
         raise RecordingFormatError(f"metadata record {name!r} is not valid: {exc}") from None
 
@@ -484,5 +490,8 @@ def parse_stream_record(record: dict[str, str]) -> StreamDescription:
 
 
 def parse_run_record(record: dict[str, str]) -> RunMetadata:
-    run: RunMetadata = _build(RunMetadata, META_RUN, record)
+    """The run metadata; keys this version does not know (a newer writer's additions to this
+    descriptive record) are dropped, while the stream record that governs decoding is
+    versioned and strict."""
+    run: RunMetadata = _build(RunMetadata, META_RUN, record, unknown="ignore")
     return run

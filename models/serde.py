@@ -10,7 +10,7 @@ import dataclasses
 import types
 import typing
 from collections.abc import Mapping
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar
 
 from models.errors import ParameterError
 
@@ -42,38 +42,50 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def from_dict(cls: type[T], data: Mapping[str, Any], *, where: str = "") -> T:
-    """Build dataclass ``cls`` from ``data``; unknown keys raise :class:`ParameterError`."""
+def from_dict(
+    cls: type[T],
+    data: Mapping[str, Any],
+    *,
+    where: str = "",
+    unknown: Literal["error", "ignore"] = "error",
+) -> T:
+    """Build dataclass ``cls`` from ``data``.
+
+    Unknown keys raise :class:`ParameterError` (``unknown="error"``, for files people write:
+    a typo must not become a silent default) or are dropped (``unknown="ignore"``, for
+    descriptive metadata written by a newer version), at every nesting level.
+    """
     if not isinstance(data, Mapping):
         raise ParameterError(f"{where or cls.__name__} must be a table, got {data!r}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(data) - set(fields))
-    if unknown:
+    extra = sorted(set(data) - set(fields))
+    if extra and unknown == "error":
         allowed = ", ".join(sorted(fields))
         raise ParameterError(
-            f"unknown key(s) {', '.join(unknown)} in {where or cls.__name__}; allowed: {allowed}"
+            f"unknown key(s) {', '.join(extra)} in {where or cls.__name__}; allowed: {allowed}"
         )
     kwargs: dict[str, Any] = {}
     for name, value in data.items():
-        kwargs[name] = _build(hints[name], value, f"{where or cls.__name__}.{name}")
+        if name in fields:
+            kwargs[name] = _build(hints[name], value, f"{where or cls.__name__}.{name}", unknown)
     return cls(**kwargs)
 
 
-def _build(tp: Any, value: Any, where: str) -> Any:
+def _build(tp: Any, value: Any, where: str, unknown: Literal["error", "ignore"]) -> Any:
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
         members = [a for a in typing.get_args(tp) if a is not type(None)]
         if value is None:
             return None
-        return _build(members[0], value, where) if len(members) == 1 else value
+        return _build(members[0], value, where, unknown) if len(members) == 1 else value
     if dataclasses.is_dataclass(tp):
-        return from_dict(tp, value, where=where)  # type: ignore[arg-type]
+        return from_dict(tp, value, where=where, unknown=unknown)  # type: ignore[arg-type]
     if origin is tuple:
         args = typing.get_args(tp)
         if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_build(args[0], v, where) for v in value)
-        return tuple(_build(a, v, where) for a, v in zip(args, value, strict=True))
+            return tuple(_build(args[0], v, where, unknown) for v in value)
+        return tuple(_build(a, v, where, unknown) for a, v in zip(args, value, strict=True))
     if tp is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     return value

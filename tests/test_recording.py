@@ -401,3 +401,17 @@ def test_concurrent_replays_in_threads_agree(rec_path: Path, data: np.ndarray) -
     with ThreadPoolExecutor(4) as pool:
         results = list(pool.map(replay, range(8)))
     assert all(r == bits(data).tobytes() for r in results)
+
+
+def test_run_record_of_a_newer_writer_reads_but_the_stream_record_stays_strict() -> None:
+    import acquisition.mcap_schema as ms
+    from acquisition import ChannelInfo, RecordingFormatError, RunMetadata, StreamDescription
+
+    run = RunMetadata(fault="tooth_crack", seed=7)
+    record = ms.run_record(run)
+    record["added_in_a_later_version"] = '"hello"'
+    assert ms.parse_run_record(record) == run  # descriptive metadata: extra keys dropped
+    stream = ms.stream_record(StreamDescription(fs_hz=8192.0, channels=(ChannelInfo("a"),)))
+    stream["added_in_a_later_version"] = "1"
+    with pytest.raises(RecordingFormatError, match="added_in_a_later_version"):
+        ms.parse_stream_record(stream)  # decoding depends on it: versioned and strict

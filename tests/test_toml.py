@@ -75,3 +75,15 @@ def test_binary_or_directory_parameter_file_is_a_usage_error(tmp_path: Path) -> 
         read_toml_table(blob)
     with pytest.raises(UsageError, match="is a directory"):
         read_toml_table(tmp_path)
+
+
+def test_unknown_keys_can_be_dropped_for_metadata_from_newer_writers() -> None:
+    from models.serde import from_dict, to_dict
+
+    md = RunMetadata(fault="wear", seed=3)
+    data = to_dict(md)
+    data["new_top_level_key"] = 1
+    data["gear_pair"]["new_nested_key"] = "x"
+    with pytest.raises(ParameterError, match="new_top_level_key"):
+        from_dict(RunMetadata, data)  # strict by default, as for files people write
+    assert from_dict(RunMetadata, data, unknown="ignore") == md
