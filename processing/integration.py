@@ -131,7 +131,7 @@ class TimeIntegrator:
 
     def process(self, acc: NDArray[np.floating]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Integrate the next block ``(n_channels, n)``; returns (velocity, displacement)."""
-        from processing.integration_kernel import integrate_pair
+        from processing.integration_kernel import integrate_pair, integrate_pair3
 
         a = np.asarray(acc)
         if a.dtype not in (np.float32, np.float64) or a.ndim != 2:
@@ -144,7 +144,8 @@ class TimeIntegrator:
         v = np.empty(a.shape, dtype=np.float64)
         d = np.empty(a.shape, dtype=np.float64)
         # bit-identical to two scipy.signal.sosfilt calls (see processing.integration_kernel)
-        integrate_pair(self._sos, a, self._zi_v, self._zi_d, v, d)
+        kernel = integrate_pair3 if self._sos.shape[0] == 3 else integrate_pair
+        kernel(self._sos, a, self._zi_v, self._zi_d, v, d)
         return v, d
 
     def settle_samples(self) -> int:

@@ -5,8 +5,11 @@ on its output: the same arithmetic, in the same order, as two ``scipy.signal.sos
 (scipy's direct form II transposed, ``_sosfilt.pyx``), so the results are bit-identical
 (``tests/test_integration.py`` checks it), but one pass over the data with the channels'
 independent recursions interleaved: 2.3x less CPU than the two ``sosfilt`` calls here
-(22 against 51 ms per minute of 4 channels at 8192 Hz). Imported (and compiled, or loaded
-from numba's cache) on the first integration of a process.
+(22 against 51 ms per minute of 4 channels at 8192 Hz). ``integrate_pair3`` is the same for
+the analysis' cascade of three sections (trapezoid + order-4 high-pass), with the six filter
+states of each stage held in registers: 1.5x less again (18 against 28 ms on the same
+machine, `tests/test_processing_integration.py` holds both to ``sosfilt``). Imported (and
+compiled, or loaded from numba's cache) on the first integration of a process.
 """
 
 from __future__ import annotations
@@ -55,3 +58,51 @@ def integrate_pair(
                 zi_d[s, c, 1] = sos[s, 2] * x_cur - sos[s, 5] * x_new
                 x_cur = x_new
             d[c, k] = x_cur
+
+
+@njit(inline="always")
+def _section(
+    b0: float, b1: float, b2: float, a1: float, a2: float, x: float, z0: float, z1: float
+) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """One second-order section of ``sosfilt`` (``a0 == 1``): ``(y, z0', z1')``."""
+    y = b0 * x + z0
+    return y, b1 * x - a1 * y + z1, b2 * x - a2 * y
+
+
+@njit(cache=True, nogil=True)
+def integrate_pair3(
+    sos: NDArray[np.float64],
+    x: NDArray[np.floating],
+    zi_v: NDArray[np.float64],
+    zi_d: NDArray[np.float64],
+    v: NDArray[np.float64],
+    d: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled (numba does not run the Python body)
+    """:func:`integrate_pair` for exactly three sections (``sos.shape == (3, 6)``).
+
+    Channel by channel, the twelve states in local variables (registers) for the block; each
+    section's arithmetic is ``sosfilt``'s, in its order, so the results are bit-identical.
+    """
+    n_channels, n = x.shape
+    s0, s1, s2 = sos[0], sos[1], sos[2]
+    for c in range(n_channels):
+        p0, q0, p1, q1, p2, q2 = (
+            zi_v[0, c, 0], zi_v[0, c, 1], zi_v[1, c, 0], zi_v[1, c, 1], zi_v[2, c, 0], zi_v[2, c, 1]
+        )  # fmt: skip
+        r0, t0, r1, t1, r2, t2 = (
+            zi_d[0, c, 0], zi_d[0, c, 1], zi_d[1, c, 0], zi_d[1, c, 1], zi_d[2, c, 0], zi_d[2, c, 1]
+        )  # fmt: skip
+        for k in range(n):
+            y = 1.0 * x[c, k]
+            y, p0, q0 = _section(s0[0], s0[1], s0[2], s0[4], s0[5], y, p0, q0)
+            y, p1, q1 = _section(s1[0], s1[1], s1[2], s1[4], s1[5], y, p1, q1)
+            y, p2, q2 = _section(s2[0], s2[1], s2[2], s2[4], s2[5], y, p2, q2)
+            v[c, k] = y
+            y, r0, t0 = _section(s0[0], s0[1], s0[2], s0[4], s0[5], y, r0, t0)
+            y, r1, t1 = _section(s1[0], s1[1], s1[2], s1[4], s1[5], y, r1, t1)
+            y, r2, t2 = _section(s2[0], s2[1], s2[2], s2[4], s2[5], y, r2, t2)
+            d[c, k] = y
+        zi_v[0, c, 0], zi_v[0, c, 1], zi_v[1, c, 0] = p0, q0, p1
+        zi_v[1, c, 1], zi_v[2, c, 0], zi_v[2, c, 1] = q1, p2, q2
+        zi_d[0, c, 0], zi_d[0, c, 1], zi_d[1, c, 0] = r0, t0, r1
+        zi_d[1, c, 1], zi_d[2, c, 0], zi_d[2, c, 1] = t1, r2, t2

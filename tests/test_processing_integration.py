@@ -66,17 +66,19 @@ def test_block_wise_integration_equals_one_pass(rng: np.random.Generator) -> Non
     np.testing.assert_allclose(d, whole.displacement, rtol=0, atol=1e-9 * np.abs(d).max())
 
 
+@pytest.mark.parametrize("order", [2, 4, 6])  # 2 and 4 sections: the general kernel; 3: its own
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_compiled_integration_is_bit_identical_to_two_sosfilt_cascades(
-    rng: np.random.Generator, dtype: type
+    rng: np.random.Generator, dtype: type, order: int
 ) -> None:
-    """The numba kernel is the same arithmetic as scipy's sosfilt (the analysis' numbers are
+    """The numba kernels are the same arithmetic as scipy's sosfilt (the analysis' numbers are
     held to it): velocity, displacement and the carried states equal to the last bit."""
     import scipy.signal
 
     x = (20.0 * rng.standard_normal((3, 20_000)) + 3.0).astype(dtype)
-    integ = TimeIntegrator(3, FS, highpass_hz=2.0)
+    integ = TimeIntegrator(3, FS, highpass_hz=2.0, order=order)
     sos = integ._sos
+    assert sos.shape[0] == 1 + order // 2
     zv = np.zeros((sos.shape[0], 3, 2))
     zd = np.zeros_like(zv)
     for part in np.split(x, [7, 12_345], axis=1):  # states carried across blocks

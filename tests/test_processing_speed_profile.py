@@ -9,6 +9,7 @@ wide once per pinion revolution, white noise 0.3 m/s^2 rms. Its mean speed is ex
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -265,3 +266,47 @@ def test_tracking_heterodyne_follows_a_chirp_off_its_reference_to_the_ends() -> 
     want = scipy.signal.resample_poly(x * np.exp(-2j * ref), 1, 37, window=taps)
     got = _mix_decimate(x[None], ref, [2], taps, 37, chunk=101)[0, 0]
     assert np.allclose(got, want, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("eps", [0.0, 1e-5, 1e-4])
+def test_the_record_phase_screens_the_tsa_span_like_its_own_phase(
+    monkeypatch: pytest.MonkeyPatch, eps: float
+) -> None:
+    """Issue 18: the span's full-rate phase is skipped when the record's decimated phase shows
+    the span far within the drift tolerance; the result is the same as with it demodulated.
+
+    eps 0 and 1e-5 (drifts of ~0.004 / ~0.028 mesh cycles by the span's own phase) are
+    screened; 1e-4 (~0.25 cycles, angle domain) is not. Both paths give the same
+    ``to_dict()``, and the screen's deviation agrees with the span's own within 10 % or a
+    tenth of the tolerance (it reads a 1 % shorter window on another signal path: decimated
+    baseband against full rate).
+    """
+    import processing.analysis.summary as summary
+    from processing.order_tracking import phase_deviation_cycles
+
+    seen: dict[str, float] = {}
+    record_profile, tsa_phase = summary._record_profile, summary._tsa_phase
+
+    def spy_record(*a: object, **k: object) -> object:
+        whole, dev = record_profile(*a, **k)  # type: ignore[arg-type]
+        seen["screen"] = math.nan if dev is None else dev
+        return whole, dev
+
+    def spy_span(*a: object, **k: object) -> object:
+        phase, edge = tsa_phase(*a, **k)  # type: ignore[arg-type]
+        seen["span"] = phase_deviation_cycles(phase[edge : phase.size - edge])
+        return phase, edge
+
+    monkeypatch.setattr(summary, "_record_profile", spy_record)
+    monkeypatch.setattr(summary, "_tsa_phase", spy_span)
+    screened = _run(eps)
+    demodulated_anyway = "span" in seen
+    monkeypatch.setattr(summary, "SCREEN_FRACTION", 0.0)  # always the span's own phase
+    full = _run(eps)
+    tol = AnalysisSettings().tsa_phase_tolerance_cycles
+    assert demodulated_anyway == (eps > 5e-5)
+    assert seen["screen"] == pytest.approx(seen["span"], rel=0.10, abs=0.1 * tol)
+    assert (seen["span"] < 0.8 * tol) == (eps < 5e-5)
+    assert json.dumps(screened.to_dict(), sort_keys=True, default=str) == json.dumps(
+        full.to_dict(), sort_keys=True, default=str
+    )

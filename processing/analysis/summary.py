@@ -47,6 +47,12 @@ if TYPE_CHECKING:
 MAX_TRACKED_CHANGE = 0.02
 
 
+# The record's decimated mesh phase reads a TSA span's drift within ~7 % of the span's own
+# full-rate phase (other channel, 1 % shorter window; 11 recordings, docs/batch.md): below
+# this fraction of the tolerance the span's phase could not exceed it.
+SCREEN_FRACTION = 0.8
+
+
 def summarize(an: Analyzer) -> AnalysisResult:
     """The :class:`AnalysisResult` of everything ``an`` was fed."""
     s = an.s
@@ -118,16 +124,30 @@ def summarize(an: Analyzer) -> AnalysisResult:
     rpm_track = (
         np.median(f_track[live], axis=0) / plan.teeth_pinion * 60.0 if len(t_track) else np.zeros(0)
     )
-    phase, edge = _tsa_phase(an, tsa_data, spec, live, f_m, tacho_profile, speed_source)
-    deviation = (
-        phase_deviation_cycles(phase[edge : phase.size - edge]) if phase is not None else 0.0
+    whole, span_deviation = (
+        _record_profile(an, f_m, tsa_data.shape[1]) if speed_source == "estimated" else (None, None)
     )
+    phase: NDArray[np.float64] | None = None
+    edge = 0
+    if (
+        span_deviation is not None
+        and s.angle_domain != "always"
+        and span_deviation < SCREEN_FRACTION * s.tsa_phase_tolerance_cycles
+    ):
+        # the whole record's mesh phase (decimated baseband) shows the TSA span well within
+        # the tolerance: the TSA is in the time domain and no drift is reported, so the span's
+        # full-rate phase (four FFTs of the span) is not demodulated
+        deviation = span_deviation
+    else:
+        phase, edge = _tsa_phase(an, tsa_data, spec, live, f_m, tacho_profile, speed_source)
+        deviation = (
+            phase_deviation_cycles(phase[edge : phase.size - edge]) if phase is not None else 0.0
+        )
     use_angle = phase is not None and (
         s.angle_domain == "always"
         or (s.angle_domain == "auto" and deviation > s.tsa_phase_tolerance_cycles)
     )
     profile = tacho_profile
-    whole = _record_profile(an, f_m) if speed_source == "estimated" else None
     unsteady = (
         speed_source == "estimated"
         and track_change(plan, f_m, f_track[live], spec.nperseg) is not None
@@ -473,45 +493,83 @@ def _tsa_long_enough(
     return True
 
 
-def _record_profile(an: Analyzer, f_m: float) -> SpeedProfile | None:
-    """The tacho-less speed profile of the whole record from the streamed mesh baseband."""
+def _record_profile(
+    an: Analyzer, f_m: float, tsa_samples: int
+) -> tuple[SpeedProfile | None, float | None]:
+    """The tacho-less speed profile of the whole record from the streamed mesh baseband.
+
+    With it, the phase deviation (mesh cycles, :func:`phase_deviation_cycles`) of the first
+    ``tsa_samples`` samples (the TSA span), without the ``2 / bandwidth`` seconds at each end
+    that the TSA span's own demodulation would disturb: None when the record's phase does not
+    cover that much of the span (a long record, streamed in segments, keeps no phase).
+    """
     bb = an.baseband
     if bb is None or bb.broken:
-        return None
+        return None, None
     long = an.long_profile
     if long is not None and long.pieces:  # a long record: streamed in segments
         try:
             if not long.finish(bb, f_m - bb.centre_hz):
-                return None
+                return None, None
             prof = long.profile(bb.centre_hz)
         except ProcessingError:
-            return None
+            return None, None
         return dataclasses.replace(
             prof,
             method=f"{prof.method}; the mesh band of channel {an.names[an.baseband_channel]} "
             f"streamed over the whole record (mixed down at {bb.centre_hz:.6g} Hz, decimated "
             f"x{bb.decimation})",
-        )
+        ), None
     t0, rate, z = bb.result()
     bw = 0.45 * min(an.plan.rates(f_m).values())
     if z.shape[1] < 16 or not bw < rate / 4:
-        return None
+        return None, None
     x, off = z[0], f_m - bb.centre_hz
     try:
         ph = mesh_phase(x, rate, off, bandwidth_hz=bw)
     except ProcessingError:
-        return None
+        return None, None
     ph = ph + 2 * np.pi * (f_m - off) * (t0 + np.arange(x.size) / rate)
     edge = edge_samples(x.size, rate, bw)
     if x.size - 2 * edge < 3:
-        return None
+        return None, None
     prof = profile_from_phase(ph, rate, an.zp, edge=edge, t0_s=t0)
     return dataclasses.replace(
         prof,
         method=f"{prof.method}; the mesh band of channel {an.names[an.baseband_channel]} "
         f"streamed over the whole record (mixed down at {bb.centre_hz:.6g} Hz, decimated "
         f"x{bb.decimation})",
-    )
+    ), _span_deviation(ph, t0, rate, edge, tsa_samples, an.fs, bw)
+
+
+def _span_deviation(
+    phase_rad: NDArray[np.float64],
+    t0_s: float,
+    rate_hz: float,
+    edge: int,
+    span_samples: int,
+    fs_hz: float,
+    bandwidth_hz: float,
+) -> float | None:
+    """Phase deviation (mesh cycles) of a decimated record phase over a TSA span's interior.
+
+    The interior is the span without :func:`edge_samples` at each end (what the span's own
+    demodulation leaves undisturbed); None unless the phase's undisturbed part covers it but
+    for 1 % of its length and one decimated sample at each end (the decimating filter's
+    first full window starts the record's phase a few hundredths of a second in).
+    """
+    if span_samples < 16:
+        return None
+    cut = edge_samples(span_samples, fs_hz, bandwidth_hz) / fs_hz
+    lo_s, hi_s = cut, (span_samples - 1) / fs_hz - cut
+    slack = 0.01 * (hi_s - lo_s) + 1 / rate_hz
+    t_first = t0_s + edge / rate_hz
+    t_last = t0_s + (phase_rad.size - 1 - edge) / rate_hz
+    if t_first > lo_s + slack or t_last < hi_s - slack:
+        return None
+    i = np.arange(math.ceil((lo_s - t0_s) * rate_hz), math.floor((hi_s - t0_s) * rate_hz) + 1)
+    i = i[(i >= edge) & (i < phase_rad.size - edge)]
+    return phase_deviation_cycles(phase_rad[i]) if i.size >= 16 else None
 
 
 def _time_mean_rpm(profile: SpeedProfile, end_s: float) -> float:
