@@ -244,6 +244,7 @@ def tsa_constant_rate(
     *,
     samples_per_rev: int,
     n_records: int,
+    compiled: bool = True,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
     """The time-synchronous average at a constant rate, without the resampled record.
 
@@ -264,6 +265,9 @@ def tsa_constant_rate(
         Points per revolution.
     n_records : int
         Consecutive equal groups of revolutions (the remainder counts in the average only).
+    compiled : bool
+        Sum in the compiled kernel (:mod:`processing.tsa_kernel`, the default) or with numpy
+        (the reference it is held to, bit for bit).
 
     Returns
     -------
@@ -282,12 +286,21 @@ def tsa_constant_rate(
     nch = spline.y.shape[0]
     sums = np.zeros((nch, n_records + 1, p))  # the last row: the revolutions left over
     piece = max(1, (1 << 16) // (p * nch))  # revolutions per evaluation (~64 Ki values)
+    step = 2 * np.pi * shaft_hz / fs
+    if compiled:
+        from processing.tsa_kernel import revolution_sums
+
     for g in range(n_records + 1):
         r0, r1 = (g * per, (g + 1) * per) if g < n_records else (n_records * per, n_rev)
+        if compiled:  # the same arithmetic, without the resampled values stored
+            row = np.zeros((nch, p))
+            revolution_sums(spline.y, spline.m6, step, p, r0, r1, piece, row)
+            sums[:, g] += row
+            continue
         for a in range(r0, r1, piece):
             b = min(a + piece, r1)
             k = np.arange(a * p, b * p)
-            u = 2 * np.pi * k / p / (2 * np.pi * shaft_hz / fs)
+            u = 2 * np.pi * k / p / step
             sums[:, g] += spline(u).reshape(nch, b - a, p).sum(axis=1)
     signal = sums.sum(axis=1) / n_rev
     return signal, sums[:, :n_records] / per, n_rev

@@ -82,6 +82,23 @@ def test_constant_rate_tsa_equals_resampling_then_averaging(rng: np.random.Gener
         np.testing.assert_allclose(recs[c], ref.records, rtol=0, atol=1e-14)
 
 
+@pytest.mark.parametrize(
+    ("n", "f_sh", "p", "nch"), [(30_000, 9.77, 1024, 2), (50_001, 3.1, 4096, 5)]
+)
+def test_compiled_constant_rate_tsa_is_bit_identical_to_numpy(
+    rng: np.random.Generator, n: int, f_sh: float, p: int, nch: int
+) -> None:
+    """The compiled revolution sums (processing.tsa_kernel) are the numpy path's arithmetic in
+    its order: averages and records equal to the last bit (pieces of one and of several
+    revolutions, a remainder group, channels that do not fill a vector)."""
+    x = 3.0 * rng.standard_normal((nch, n)) + 0.5
+    spline = UniformCubicSpline(x)
+    fast = tsa_constant_rate(spline, FS, f_sh, samples_per_rev=p, n_records=3)
+    ref = tsa_constant_rate(spline, FS, f_sh, samples_per_rev=p, n_records=3, compiled=False)
+    assert fast[2] == ref[2]
+    assert np.array_equal(fast[0], ref[0]) and np.array_equal(fast[1], ref[1])
+
+
 def test_zoomed_dtft_equals_the_direct_sum(rng: np.random.Generator) -> None:
     n = 40_000
     t = np.arange(n) / FS
