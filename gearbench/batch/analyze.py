@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+from numpy.typing import NDArray
 
 from gearbench import __version__
 from gearbench.batch.dataset import (
@@ -27,6 +28,7 @@ from gearbench.batch.dataset import (
     bench_units,
     check_manifest,
     encode_run,
+    encode_run_columns,
     run_id_claims,
     unique_run_id,
 )
@@ -251,11 +253,11 @@ def analyze_task(
             settings=options.settings,
             search_speed=options.search_speed,
         )
-    features = result.features
-    sources = sorted(set(features["source"].astype(str)))
+    features = _feature_columns(result)
+    sources = sorted({str(v) for v in features["source"]})
     if sources != [MEASURED_SOURCE]:
         raise UsageError(f"analysis returned rows of source(s) {sources}, expected 'measured'")
-    n = len(features)
+    n = len(features["source"])
     op, pair = meta.operating_point, meta.gear_pair
     recorded = recorded_id or meta.run_id or Path(path).stem
     run = {
@@ -280,24 +282,45 @@ def analyze_task(
     cols: dict[str, Any] = {k: [v] * n for k, v in run.items()}  # dtypes inferred as before
     for f in FEATURE_FIELDS:
         if f.name not in OPTIONAL_FEATURE_COLUMNS:
-            cols[f.name] = features[f.name].to_numpy(
-                dtype=object if pa.types.is_string(f.type) else None
-            )
+            cols[f.name] = features[f.name]
     _detections(cols, result)
     if options.validate:
         rows = _validation_columns(pd.DataFrame(cols), path, key, options)
         rows = bench_units(rows, ("value", *_VALIDATION_VALUE_COLUMNS))
+        data, n = encode_run(rows, extra=extra_schema(options)), len(rows)
     else:
         _bench_units(cols)
-        rows = pd.DataFrame(cols)
+        data = encode_run_columns(cols, extra=extra_schema(options))
     return RunRows(
         source=MEASURED_SOURCE,
         fault=meta.fault,
         rows=None,
         warnings=tuple(result.warnings),
-        parquet=encode_run(rows, extra=extra_schema(options)),
-        n_rows=len(rows),
+        parquet=data,
+        n_rows=n,
     )
+
+
+def _feature_columns(result: Any) -> dict[str, NDArray[Any]]:
+    """The result's feature table as NumPy columns, made from its rows without the frame.
+
+    ``result.features``' values and dtypes: object for the text columns (None where pandas
+    has NA), float64 with NaN, int64 (``tests/test_batch_encode.py`` holds them equal).
+    """
+    from processing.analysis.features import feature_rows
+    from processing.features import FEATURE_SCHEMA
+
+    rows = feature_rows(result)
+    out: dict[str, NDArray[Any]] = {}
+    for name, dtype, _ in FEATURE_SCHEMA:
+        vals = [getattr(r, name) for r in rows]
+        if dtype == "string":
+            col = np.empty(len(vals), dtype=object)
+            col[:] = [v if v is None or isinstance(v, str) else str(v) for v in vals]
+        else:
+            col = np.asarray(vals, dtype=dtype)
+        out[name] = col
+    return out
 
 
 def _bench_units(cols: dict[str, Any]) -> None:

@@ -229,6 +229,31 @@ def encode_run(rows: pd.DataFrame, *, extra: pa.Schema | None = None) -> bytes:
     return bytes(sink.getvalue())
 
 
+def encode_run_columns(cols: dict[str, Any], *, extra: pa.Schema | None = None) -> bytes:
+    """:func:`encode_run` of the frame ``pd.DataFrame(cols)``, byte for byte, without pandas.
+
+    ``cols`` maps each column of the file schema (the optional ones may be left out) to a
+    sequence of one run's values; NaN in a float column is null, as pandas writes it. Making
+    the frame and converting it back cost a batch task more than the Parquet encoding itself.
+    """
+    schema = file_schema(extra)
+    n = len(next(iter(cols.values()))) if cols else 0
+    fill: dict[str, Any] = dict.fromkeys(
+        (c for c in OPTIONAL_FEATURE_COLUMNS if c not in cols), [None] * n
+    )
+    if "recorded_run_id" not in cols and "run_id" in cols:
+        fill["recorded_run_id"] = cols["run_id"]
+    full = {**cols, **fill}
+    missing = [f.name for f in schema if f.name not in full]
+    if missing:
+        raise UsageError(f"run rows lack column(s) {', '.join(missing)}")
+    arrays = [pa.array(full[f.name], type=f.type, from_pandas=True) for f in schema]
+    table = pa.Table.from_arrays(arrays, schema=schema)
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd")
+    return bytes(sink.getvalue())
+
+
 def write_run_file(root: str | Path, data: bytes, *, key: str, source: str, fault: str) -> Path:
     """Write the encoded run ``data`` (:func:`encode_run`) atomically as its partition's file."""
     _check_key(key)
