@@ -36,6 +36,14 @@ def _profiling_on() -> bool:
     return bool(dask.config.get("distributed.worker.profile.enabled"))
 
 
+def _tick_ms() -> float:
+    """The worker's event-loop tick interval (ms), as its server reads it."""
+    import dask
+    from dask.utils import parse_timedelta
+
+    return 1e3 * parse_timedelta(dask.config.get("distributed.admin.tick.interval"))
+
+
 def _check_loopback_cluster(expect_protocol: str) -> None:
     with open_pool(ExecutorSpec(kind="dask", workers=1)) as pool:
         assert pool.scheduler_address is not None
@@ -62,6 +70,8 @@ def _check_loopback_cluster(expect_protocol: str) -> None:
         assert pool.executor.submit(_square, 7).result(timeout=60) == 49
         # the worker does not sample its stacks for a dashboard nobody shows (issue 18)
         assert pool.executor.submit(_profiling_on).result(timeout=60) is False
+        # nor wakes every 20 ms to time its event loop (issue 18)
+        assert pool.executor.submit(_tick_ms).result(timeout=60) == 1000.0
 
 
 @pytest.mark.skipif(not executors.tls_available(), reason="cryptography is not installed")

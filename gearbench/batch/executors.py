@@ -48,7 +48,14 @@ WORKER_PRE_SPAWN_ENV: dict[str, int] = {
 # A worker samples its task thread's stack every 10 ms for the dashboard's profile, which a
 # batch's LocalCluster never shows (no dashboard): ~5-15 % of a busy worker's CPU (measured
 # on a 1 s task, issue 18). The nanny hands this configuration to the worker it starts.
-WORKER_CONFIG: dict[str, object] = {"distributed.worker.profile.enabled": False}
+WORKER_CONFIG: dict[str, object] = {
+    "distributed.worker.profile.enabled": False,
+    # Every server (the scheduler and the nannies in the client's process, each worker) wakes
+    # its event loop every 20 ms only to time it (a warning past distributed.admin.tick.limit,
+    # 3 s): 2-3 ms of the client's CPU per one-minute recording in a warm 1-worker batch,
+    # about a third of its event loop's. Once a second still catches a 3 s stall.
+    "distributed.admin.tick.interval": "1s",
+}
 
 
 def local_cluster_config() -> dict[str, object]:
