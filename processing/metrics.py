@@ -78,17 +78,12 @@ class MomentAccumulator:
         nb = x.shape[-1]
         if nb == 0:
             return
-        mb = x.mean(axis=-1, dtype=np.float64)
-        if higher:
-            c = x - mb[:, None]  # float64
-            c2 = c * c
-            m2b = c2.sum(axis=-1)
-            m3b = np.einsum("ij,ij->i", c2, c)
-            m4b = np.einsum("ij,ij->i", c2, c2)
-        else:
-            xb = np.asarray(x, dtype=np.float64)
-            m2b = np.maximum(np.einsum("ij,ij->i", xb, xb) - nb * mb * mb, 0.0)
-            m3b = m4b = np.zeros_like(m2b)
+        from processing.moments_kernel import block_moments
+
+        xb = x if x.dtype in (np.float32, np.float64) else np.asarray(x, dtype=np.float64)
+        sums = np.empty((4, xb.shape[0]))
+        block_moments(xb, higher, sums)  # two passes, no temporaries (processing.moments_kernel)
+        mb, m2b, m3b, m4b = sums
         lo_b, hi_b = extremes if extremes is not None else (x.min(axis=-1), x.max(axis=-1))
         self.min = np.minimum(self.min, lo_b)
         self.max = np.maximum(self.max, hi_b)

@@ -367,6 +367,11 @@ class MeshBaseband:
         self.taps = scipy.signal.firwin(
             n_taps, half_band_hz + width / 2, window=("kaiser", beta), fs=fs_hz
         ).astype(np.float32)
+        # the reversed taps as polyphase rows of D (see _decimate), zero-padded at the end
+        q = -(-n_taps // self.decimation)
+        phases = np.zeros(q * self.decimation, dtype=np.float32)
+        phases[:n_taps] = self.taps[::-1]
+        self._phases = phases.reshape(q, self.decimation)
         self._hist = np.zeros((n_channels, 0), dtype=np.complex64)
         self._hist_start = 0
         self._mix = np.zeros(0, dtype=np.complex128)
@@ -400,20 +405,7 @@ class MeshBaseband:
         if n0 <= last:
             ns = np.arange(n0, last + 1, d)
             first_win = int(ns[0]) - start - k + 1
-            rev = self.taps[::-1]
-            # real BLAS on each part (400x a complex matmul) of the windows ending at ``ns``:
-            # each part made contiguous first, so the windows are gathered with unit stride
-            # (the same contiguous (ch, windows, taps) matrix as a fancy index, half the time)
-            re, im = (
-                np.ascontiguousarray(
-                    np.lib.stride_tricks.sliding_window_view(
-                        np.ascontiguousarray(part), k, axis=-1
-                    )[:, first_win : first_win + d * (ns.size - 1) + 1 : d, :]
-                )
-                @ rev
-                for part in (buf.real, buf.imag)
-            )
-            self._out.append((re + 1j * im).astype(np.complex64))
+            self._out.append(self._decimate(buf, first_win, ns.size))
             if self._first_out is None:
                 self._first_out = int(ns[0])
             keep_from = int(ns[-1]) + d - k + 1 - start
@@ -421,6 +413,33 @@ class MeshBaseband:
             keep_from = 0
         self._hist = buf[:, keep_from:]
         self._hist_start = start + keep_from
+
+    def _decimate(self, buf: NDArray[np.complex64], first: int, m: int) -> NDArray[np.complex64]:
+        """The FIR outputs of the ``m`` windows of ``buf`` starting at ``first``, ``first + D``..
+
+        Polyphase: with the taps reversed and cut into ``Q = ceil(k / D)`` rows of ``D``
+        (zero-padded), output ``j`` is ``sum_q B[j + q] . h_q`` where row ``i`` of ``B`` is the
+        ``D`` samples from ``first + i D``: ``B`` is a reshaped view of the buffer, so each
+        part (real, imaginary) costs ``Q`` matrix-vector products and no gathered windows (the
+        windows of ``k`` taps at a stride of ``D`` hold every sample ``k / D`` times over).
+        """
+        d = self.decimation
+        h = self._phases
+        q = h.shape[0]
+        rows = m + q - 1
+        seg = buf[:, first : first + rows * d]
+        if seg.shape[1] < rows * d:  # the last window ends inside the last row: zero-pad it
+            seg = np.concatenate(
+                [seg, np.zeros((seg.shape[0], rows * d - seg.shape[1]), seg.dtype)], axis=1
+            )
+        out = np.empty((buf.shape[0], m), dtype=np.complex64)
+        for part, dst in ((seg.real, out.real), (seg.imag, out.imag)):
+            b = np.ascontiguousarray(part).reshape(buf.shape[0], rows, d)
+            acc = b[:, 0:m] @ h[0]
+            for i in range(1, q):
+                acc += b[:, i : i + m] @ h[i]
+            dst[...] = acc
+        return out
 
     @property
     def stored(self) -> int:

@@ -7,7 +7,10 @@ rewritten by ``tests/data/make_analyze_examples.py`` only for a deliberate chang
 analysis or of the examples (last: the TSA removes every in-band mesh harmonic by default, and
 the examples were re-recorded with the card's filters settled at the start; docs/condition.md;
 then the TSA's uniform-sample spline and the block-moment DTFT of issue 18, which moved the TSA
-indicators by at most 1.4e-10 relative, the rounding of the former angle-coordinate spline).
+indicators by at most 1.4e-10 relative, the rounding of the former angle-coordinate spline;
+then the mesh baseband's polyphase decimation and the compiled block moments of issue 18,
+float32 and summation rounding: the speed profile's rpm by ~1e-11 relative and its scatter
+``uncertainty_rpm`` by up to 4e-6 relative, the kurtosis by up to 4e-15, nothing else).
 Every number must agree to 1e-12 relative (the same arithmetic in the same order gives the same
 doubles; the margin only covers printing), every string and flag exactly; fields added since
 are allowed.

@@ -36,6 +36,37 @@ def test_block_wise_moments_equal_numpy(rng: np.random.Generator) -> None:
         assert m.peak == pytest.approx(np.abs(x[i]).max(), rel=1e-12)
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("n", [1, 1023, 1025, 200_003])
+def test_compiled_block_moments_equal_numpy(rng: np.random.Generator, dtype: type, n: int) -> None:
+    """processing.moments_kernel against numpy's two-pass sums (the form it replaced) on a
+    non-contiguous view: the mean to 1e-13 relative, the deviations' power sums to 1e-13 of
+    their scale (chunked sums round to ~(1024 + n / 1024) ulp at worst) plus the effect of the
+    two means' own rounding."""
+    from processing.moments_kernel import block_moments
+
+    x = (rng.gamma(2.0, size=(3, n + 7)) * 1e-3 + 0.5).astype(dtype)[:, 7:]  # a view
+    out = np.empty((4, 3))
+    block_moments(x, True, out)
+    mb = x.mean(axis=-1, dtype=np.float64)
+    c = x - mb[:, None]
+    np.testing.assert_allclose(out[0], mb, rtol=1e-13)
+    for k in (2, 3, 4):
+        ref = np.sum(c**k, axis=-1)
+        # rounding relative to the sum of |c|^k, plus what a mean off by 1e-15 relative (both
+        # means round) moves it by: k |dmean| sum |c|^(k-1) (the odd moment is the sensitive one)
+        bound = 1e-13 * np.sum(np.abs(c) ** k, axis=-1)
+        bound += k * 1e-15 * np.abs(mb) * np.sum(np.abs(c) ** (k - 1), axis=-1)
+        assert np.all(np.abs(out[k - 1] - ref) <= bound), k
+    block_moments(x, False, out)
+    xd = x.astype(np.float64)
+    raw = np.maximum(np.einsum("ij,ij->i", xd, xd) - n * mb * mb, 0.0)
+    # the raw form cancels sum x^2 against n mean^2 (a mean 350 x the spread here): both round
+    # to ~1e-13 of sum x^2 over 2e5 samples
+    assert np.all(np.abs(out[1] - raw) <= 1e-12 * np.sum(xd * xd, axis=-1))
+    assert np.all(out[2:] == 0.0)
+
+
 def test_sine_metrics_are_analytic() -> None:
     t = np.arange(int(FS)) / FS
     m = waveform_metrics(2.0 * np.sin(2 * np.pi * 64 * t))
