@@ -17,10 +17,11 @@ Printed, each with its target and ratio:
    targets (issue 18): >= 8 recordings/s per worker, 2 workers >= 1.7x one worker; the
    in-process batch keeps >= 90 % of the bare analysis loop (the batch's own overhead); the
    datasets are byte-identical across executors;
-   and the targets themselves on *warm* clusters (a ``LocalCluster`` started once, warmed with a
-   small batch, then ``analyze_batch`` over all ``N`` timed, with 1 and 2 workers; CPU of every
-   process by psutil): the per-worker throughput once a cluster is up, since a cluster's
-   start-up (processes, imports) is a cost per batch, not per recording;
+   and the targets themselves on *warm* clusters (a ``LocalCluster`` of 1 and one of 2 workers
+   started once, warmed with a small batch, then ``analyze_batch`` over all ``N`` timed on each
+   in turn, three rounds, medians; CPU of every process by psutil): the per-worker throughput
+   once a cluster is up, since a cluster's start-up (processes, imports) is a cost per batch,
+   not per recording;
 3. the fleet cost on paper: analysis CPU = a + b * minutes (from the 1- and 10-minute runs),
    hashing at the measured MB/s, for 10,000 hour-long recordings on N workers.
 
@@ -40,7 +41,9 @@ import statistics
 import sys
 import tempfile
 import time
+import warnings
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import report
@@ -55,6 +58,7 @@ T0_NS = 1_796_000_000 * 10**9  # 2026-11-30 00:53 UTC: fixed, so the cache is re
 TARGET_PER_WORKER = 8.0  # one-minute recordings per second per worker (issue 18)
 TARGET_SCALING = 1.7  # 2 workers over 1
 FLEET_N, FLEET_MIN = 10_000, 60.0  # 10,000 hour-long recordings
+WARM_ROUNDS = 3  # warm-cluster rounds, 1 and 2 workers taking turns; the targets use medians
 
 
 def _config(i: int, duration_s: float = DURATION_S) -> object:
@@ -179,12 +183,12 @@ def _cpu_tree() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def _tree_cpu(proc: object) -> float:
+def _tree_cpu(proc: Any) -> float:
     """CPU seconds (user + system) of ``proc`` and of its live descendants (psutil)."""
     import psutil
 
     total = 0.0
-    for p in [proc, *proc.children(recursive=True)]:  # type: ignore[attr-defined]
+    for p in [proc, *proc.children(recursive=True)]:
         try:
             t = p.cpu_times()
         except psutil.NoSuchProcess:  # pragma: no cover - a process that just ended
@@ -193,15 +197,21 @@ def _tree_cpu(proc: object) -> float:
     return total
 
 
-def steady_state(paths: list[Path], workers: int) -> tuple[float, float, float]:
-    """Throughput of a warm cluster: ``(recordings/s wall, CPU s per recording, load)``.
+def steady_state(
+    paths: list[Path], workers: tuple[int, ...] = (1, 2), rounds: int = WARM_ROUNDS
+) -> dict[int, list[tuple[float, float, float]]]:
+    """Throughput of warm clusters: per worker count, ``rounds`` of ``(recordings/s wall, CPU s
+    per recording, load)``.
 
-    A ``LocalCluster`` (plain TCP on 127.0.0.1, the batch's worker settings) is started once
-    and warmed with a small batch (every worker imports the analysis and fills its caches:
-    once per worker, not per recording); then ``analyze_batch`` over ``paths`` into a fresh
-    dataset is timed. CPU: every process of the cluster and the client (psutil), so client
-    hashing and Parquet writing are included.
+    One ``LocalCluster`` per worker count (plain TCP on 127.0.0.1, the batch's worker
+    settings) is started once and warmed with a small batch (every worker imports the analysis
+    and fills its caches: once per worker, not per recording); then ``analyze_batch`` over
+    ``paths`` into a fresh dataset is timed, the clusters taking turns ``rounds`` times, so
+    that a minute in which the shared machine is slow falls on both. CPU: every process of
+    the clusters and the client (psutil), so client hashing and Parquet writing are included
+    (and the idle cluster's few heartbeats).
     """
+    import contextlib
     import logging
 
     import dask
@@ -214,27 +224,36 @@ def steady_state(paths: list[Path], workers: int) -> tuple[float, float, float]:
     env = local_cluster_config()
     work = Path(tempfile.mkdtemp(prefix="bench-steady-"))
     me = psutil.Process()
+    out: dict[int, list[tuple[float, float, float]]] = {w: [] for w in workers}
     try:
-        with dask.config.set(env):
-            cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                silence_logs=logging.CRITICAL,
-            )
-        with cluster:
-            spec = ExecutorSpec(kind="dask", scheduler=cluster.scheduler_address)
-            analyze_batch(paths[: 3 * workers], work / "warm", executor=spec)
-            c0, t0 = _tree_cpu(me), time.perf_counter()
-            s = analyze_batch(paths, work / "run", executor=spec)
-            wall, cpu = time.perf_counter() - t0, _tree_cpu(me) - c0
-            if s.failed or len(s.done) != len(paths):
-                raise RuntimeError(f"steady-state batch failed: {s.to_dict()['failed']}")
+        with contextlib.ExitStack() as stack:
+            specs: dict[int, ExecutorSpec] = {}
+            for w in workers:
+                with dask.config.set(env), warnings.catch_warnings():
+                    # the second scheduler's HTTP server moves off the port the first holds
+                    warnings.filterwarnings("ignore", message="Port .* is already in use")
+                    cluster = LocalCluster(
+                        n_workers=w,
+                        threads_per_worker=1,
+                        processes=True,
+                        host="127.0.0.1",
+                        dashboard_address=None,
+                        silence_logs=logging.CRITICAL,
+                    )
+                stack.enter_context(cluster)
+                specs[w] = ExecutorSpec(kind="dask", scheduler=cluster.scheduler_address)
+                analyze_batch(paths[: 3 * w], work / f"warm{w}", executor=specs[w])
+            for r in range(rounds):
+                for w in workers:
+                    c0, t0 = _tree_cpu(me), time.perf_counter()
+                    s = analyze_batch(paths, work / f"run{w}-{r}", executor=specs[w])
+                    wall, cpu = time.perf_counter() - t0, _tree_cpu(me) - c0
+                    if s.failed or len(s.done) != len(paths):
+                        raise RuntimeError(f"steady-state batch failed: {s.to_dict()['failed']}")
+                    out[w].append((len(paths) / wall, cpu / len(paths), os.getloadavg()[0]))
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    return len(paths) / wall, cpu / len(paths), os.getloadavg()[0]
+    return out
 
 
 def main(quick: bool, n: int | None = None) -> int:
@@ -308,15 +327,27 @@ def main(quick: bool, n: int | None = None) -> int:
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
-    # warm clusters: the per-worker throughput once the workers are up (the targets)
+    # warm clusters: the per-worker throughput once the workers are up (the targets); the
+    # medians of WARM_ROUNDS rounds in which the 1- and the 2-worker cluster take turns
+    rounds = steady_state(paths)
     warm: dict[int, tuple[float, float, float]] = {}
-    for w in (1, 2):
-        warm[w] = steady_state(paths, w)
+    for w, runs_w in rounds.items():
+        for r, (rate, cpu_rec, load) in enumerate(runs_w):
+            print(
+                f"warm cluster, {w} worker(s), round {r + 1}: {n} recordings {rate:7.3f} "
+                f"recordings/s wall ({rate / w:.3f} per worker); {cpu_rec * 1e3:.1f} ms CPU per "
+                f"recording (all processes); load average {load:.1f}",
+                flush=True,
+            )
+        warm[w] = (
+            statistics.median(x[0] for x in runs_w),
+            statistics.median(x[1] for x in runs_w),
+            statistics.median(x[2] for x in runs_w),
+        )
         print(
-            f"warm cluster, {w} worker(s): {n} recordings {warm[w][0]:7.3f} recordings/s wall "
-            f"({warm[w][0] / w:.3f} per worker); {warm[w][1] * 1e3:.1f} ms CPU per recording "
-            f"(all processes: {1 / warm[w][1]:.2f} recordings per CPU-s); load average "
-            f"{warm[w][2]:.1f}",
+            f"warm cluster, {w} worker(s), median of {len(runs_w)}: {warm[w][0]:7.3f} "
+            f"recordings/s wall ({warm[w][0] / w:.3f} per worker); {warm[w][1] * 1e3:.1f} ms "
+            f"CPU per recording (all processes: {1 / warm[w][1]:.2f} recordings per CPU-s)",
             flush=True,
         )
 
