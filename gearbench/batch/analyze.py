@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import time
-from collections.abc import Sequence
+from collections import Counter
+from collections.abc import Generator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -168,48 +169,76 @@ def recorded_run_id(path: str | Path) -> str:
 
 
 HASH_THREADS = 4
-"""Threads the client hashes recordings with (:func:`plan_jobs`)."""
-
-
-def _identify(path: Path) -> tuple[str, str] | OSError:
-    """(content key, recorded run id) of a recording, or the OSError that reading it gave."""
-    try:
-        return content_hash(path), recorded_run_id(path)
-    except OSError as exc:
-        return exc
+"""Threads the client hashes recordings with (:func:`stream_jobs`)."""
 
 
 def plan_jobs(
     recordings: Sequence[Path], options: AnalyzeOptions, dataset: str | Path | None = None
 ) -> tuple[list[Job], list[Failure]]:
-    """Hash every recording and give it a run id unique in ``dataset``.
+    """Hash every recording and give it a run id unique in ``dataset`` (all of them first).
 
-    See :func:`~gearbench.batch.dataset.unique_run_id`; a file that cannot be read becomes a
+    See :func:`stream_jobs` (the same jobs, made while a batch runs) and
+    :func:`~gearbench.batch.dataset.unique_run_id`; a file that cannot be read becomes a
     :class:`Failure`.
     """
-    claims, used = run_id_claims(dataset) if dataset is not None else ({}, set())
-    planned: list[tuple[Path, str, str]] = []
-    failed = []
-    # hashing reads every byte: BLAKE2b and file reads release the GIL, so a few threads
-    # overlap the reads of files that are not in the page cache (network storage) with the
-    # digests; on cached files the client's CPU (14 ms per one-minute recording) is the limit
-    with cf.ThreadPoolExecutor(max_workers=HASH_THREADS) as pool:
-        for p, got in zip(recordings, pool.map(_identify, recordings), strict=True):
-            if isinstance(got, OSError):
-                failed.append(Failure(str(p), describe_error(got)))
-                continue
-            key, base = got
-            claims.setdefault(base, set()).add(key)
-            planned.append((p, key, base))
-    jobs = [
-        Job(
-            item=str(p),
-            key=key,
-            args=(str(p), key, options, unique_run_id(base, key, claims, used), base),
-        )
-        for p, key, base in planned
-    ]
+    jobs: list[Job] = []
+    failed: list[Failure] = []
+    for got in stream_jobs(recordings, options, dataset):
+        if isinstance(got, Failure):
+            failed.append(got)
+        else:
+            jobs.append(got)
     return jobs, failed
+
+
+def stream_jobs(
+    recordings: Sequence[Path], options: AnalyzeOptions, dataset: str | Path | None = None
+) -> Generator[Job | Failure, None, None]:
+    """The recordings' jobs in order, each as soon as its content key is known.
+
+    The run ids come first, from each recording's metadata (~1 ms a file). A run id that no
+    other content claims (not twice in the batch, not in ``dataset``) is the recording's own
+    whatever its key, so those recordings are hashed in the background (:data:`HASH_THREADS`
+    threads) while the jobs already made are being analysed: the workers do not wait for the
+    whole batch to be hashed (10,000 hour-long recordings: ~20 min of it). The recordings whose
+    id others claim are hashed first, since their ids depend on the keys
+    (:func:`~gearbench.batch.dataset.unique_run_id`). The jobs are those of
+    :func:`plan_jobs`, in the same order; a file that cannot be read is a :class:`Failure`.
+    """
+    claims, used = run_id_claims(dataset) if dataset is not None else ({}, set())
+    bases = [recorded_run_id(p) for p in recordings]
+    count = Counter(bases)
+    shared = [i for i, b in enumerate(bases) if count[b] > 1 or b in claims or b in used]
+    pool = cf.ThreadPoolExecutor(max_workers=HASH_THREADS)
+    try:
+        # hashing reads every byte: BLAKE2b and file reads release the GIL, so a few threads
+        # overlap the reads of files not in the page cache (network storage) with the digests
+        keys: dict[int, str | OSError] = dict(
+            zip(shared, pool.map(_hash_or_error, [recordings[i] for i in shared]), strict=True)
+        )
+        for i, k in keys.items():
+            if not isinstance(k, OSError):
+                claims.setdefault(bases[i], set()).add(k)
+        rest = [i for i in range(len(recordings)) if i not in keys]
+        later = pool.map(_hash_or_error, [recordings[i] for i in rest])  # all submitted now
+        for i, p in enumerate(recordings):
+            key = keys[i] if i in keys else next(later)
+            if isinstance(key, OSError):
+                yield Failure(str(p), describe_error(key))
+                continue
+            base = bases[i]
+            run_id = unique_run_id(base, key, claims, used)
+            yield Job(item=str(p), key=key, args=(str(p), key, options, run_id, base))
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _hash_or_error(path: Path) -> str | OSError:
+    """The content key of a recording, or the OSError that reading it gave."""
+    try:
+        return content_hash(path)
+    except OSError as exc:
+        return exc
 
 
 def analyze_task(
@@ -408,16 +437,19 @@ def analyze_batch(
     recordings = collect_recordings(paths)
     manifest = options.manifest()
     check_manifest(dataset, "analyze", manifest, create=False)  # written with the first run
-    jobs, failed = plan_jobs(recordings, options, dataset)
-    return run_batch(
-        "analyze",
-        jobs,
-        analyze_task,
-        dataset,
-        executor=executor,
-        extra_schema=extra_schema(options),
-        pre_failed=failed,
-        progress=progress,
-        started=t0,
-        manifest=manifest,
-    )
+    jobs = stream_jobs(recordings, options, dataset)
+    try:
+        return run_batch(
+            "analyze",
+            jobs,
+            analyze_task,
+            dataset,
+            executor=executor,
+            extra_schema=extra_schema(options),
+            progress=progress,
+            started=t0,
+            manifest=manifest,
+            expected=len(recordings),
+        )
+    finally:
+        jobs.close()  # a batch that stopped early: the hashing threads stop too

@@ -8,9 +8,10 @@ finished run into the dataset as it arrives, and records a failing job instead o
 
 from __future__ import annotations
 
+import itertools
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -197,6 +198,12 @@ def chunk_size(n_items: int, pool: Pool) -> int:
     return max(1, min(MAX_CHUNK, n_items // (CHUNKS_PER_THREAD * threads)))
 
 
+def _chunks(jobs: Iterator[Job], size: int) -> Iterator[tuple[Job, ...]]:
+    """``jobs`` in consecutive tuples of ``size`` (the last may be shorter), read lazily."""
+    while chunk := tuple(itertools.islice(jobs, size)):
+        yield chunk
+
+
 def describe_error(exc: BaseException) -> str:
     """``"ErrorType: message"`` on one line."""
     msg = " ".join(str(exc).split()) or "(no message)"
@@ -205,7 +212,7 @@ def describe_error(exc: BaseException) -> str:
 
 def run_batch(
     kind: str,
-    jobs: Sequence[Job],
+    jobs: Iterable[Job | Failure],
     task: Callable[..., RunRows],
     dataset: str | Path,
     *,
@@ -215,6 +222,7 @@ def run_batch(
     progress: bool = False,
     started: float | None = None,
     manifest: Mapping[str, Any] | None = None,
+    expected: int | None = None,
 ) -> BatchSummary:
     """Run ``task(*job.args)`` for every job not yet in ``dataset``; write rows as they come.
 
@@ -222,9 +230,11 @@ def run_batch(
     ----------
     kind : str
         ``analyze`` or ``sweep`` (for the summary).
-    jobs : sequence of Job
+    jobs : iterable of Job or Failure
         The work; jobs with a key already in the dataset, or repeating an earlier job's key,
-        are skipped.
+        are skipped. It is consumed as the executor takes work, so a lazy source (recordings
+        hashed while the first ones are analysed) keeps the workers busy from the start; a
+        Failure in it is an item that could not become a job (reported as failed).
     task : callable
         A module-level function (Dask workers import it by name) returning :class:`RunRows`.
     dataset : path
@@ -243,24 +253,44 @@ def run_batch(
         The dataset's options (:func:`~gearbench.batch.dataset.check_manifest`): its
         ``_batch.json`` is written just before the first run is, so a batch that writes no
         run (unreachable scheduler, every item failing) leaves no dataset behind.
+    expected : int, optional
+        How many items ``jobs`` holds (default: ``len(jobs)`` for a sequence), for the chunk
+        size and the progress bar while a lazy source is still being read.
     """
     t0 = time.perf_counter() if started is None else started
     have = done_keys(dataset)
-    todo: list[Job] = []
     skipped: list[str] = []
     seen: set[str] = set()
-    for job in jobs:
-        if job.key in have or job.key in seen:
-            skipped.append(job.item)
-        else:
-            seen.add(job.key)
-            todo.append(job)
-
     done: list[str] = []
     failed: list[Failure] = list(pre_failed)
     warnings: list[str] = []
     rows = 0
+    total = len(pre_failed)
     description, n_workers = "none (nothing to run)", 0
+    if expected is None:
+        expected = len(jobs) if isinstance(jobs, Sequence) else 0
+    on_skip: Callable[[], None] = lambda: None  # noqa: E731 - the bar's, once it is open
+    # (items skipped or failing before it opens are not in its total)
+
+    def intake() -> Iterator[Job]:
+        """The jobs to run, in order: failures and jobs already done are taken out here."""
+        nonlocal total
+        for job in jobs:
+            total += 1
+            if isinstance(job, Failure):
+                failed.append(job)
+                on_skip()
+            elif job.key in have or job.key in seen:
+                skipped.append(job.item)
+                on_skip()
+            else:
+                seen.add(job.key)
+                yield job
+
+    todo = intake()
+    first = next(todo, None)  # the pool (a cluster's start-up) only when there is work
+    # items still to come, the first job included (what the bar and the chunk size count)
+    left = max(expected - (total - len(pre_failed)) + 1, 1)
 
     def record(job: Job, out: RunRows | TaskFailed) -> None:
         nonlocal rows
@@ -280,13 +310,13 @@ def run_batch(
         done.append(job.item)
         warnings.extend(f"{job.item}: {w}" for w in out.warnings)
 
-    if todo:
+    if first is not None:
         from tqdm import tqdm
 
         with (
             open_pool(executor) as pool,
             tqdm(
-                total=len(todo),
+                total=left,
                 desc=kind,
                 unit="run",
                 file=sys.stderr,
@@ -295,8 +325,9 @@ def run_batch(
             ) as bar,
         ):
             description, n_workers = pool.description, pool.n_workers
-            size = chunk_size(len(todo), pool)
-            chunks = [tuple(todo[i : i + size]) for i in range(0, len(todo), size)]
+            on_skip = lambda: bar.update(1)  # noqa: E731
+            size = chunk_size(left, pool)
+            chunks = _chunks(itertools.chain([first], todo), size)
             retry: list[Job] = []
             for chunk, fut in run_unordered(
                 pool, run_chunk, chunks, lambda c: (task, [j.args for j in c])
@@ -327,7 +358,7 @@ def run_batch(
         dataset=str(dataset),
         executor=description,
         n_workers=n_workers,
-        total=len(jobs) + len(pre_failed),
+        total=total,
         done=tuple(done),
         skipped=tuple(skipped),
         failed=tuple(failed),
