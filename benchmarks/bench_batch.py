@@ -6,7 +6,8 @@ Recordings: ``N`` (default 40, ``--quick``: 16) one-minute synthetic NI-9234 run
 8192 Hz, faults and operating points varied, one hour apart) and one ten-minute run, generated
 once into a cache folder under /tmp (``GEARBENCH_BENCH_CACHE`` overrides it).
 
-Printed, each with its target and ratio:
+Printed, each with its target and ratio (the warm-cluster rounds of item 2 run first, before
+the other phases load both cores: this machine slows by ~1.4x under a minute of such load):
 
 1. the CPU per one-minute recording of each stage of a batch (median over 8, one BLAS thread
    as on a Dask worker): content hash, reading the run id, the analysis itself
@@ -59,6 +60,7 @@ TARGET_PER_WORKER = 8.0  # one-minute recordings per second per worker (issue 18
 TARGET_SCALING = 1.7  # 2 workers over 1
 FLEET_N, FLEET_MIN = 10_000, 60.0  # 10,000 hour-long recordings
 WARM_ROUNDS = 3  # warm-cluster rounds, 1 and 2 workers taking turns; the targets use medians
+REST_S = 30.0  # idle before the timed phases when the recordings were just generated
 
 
 def _config(i: int, duration_s: float = DURATION_S) -> object:
@@ -85,14 +87,16 @@ def _make(i: int, path: str, duration_s: float = DURATION_S) -> str:
     return path
 
 
-def recordings(n: int) -> tuple[list[Path], Path]:
-    """The first ``n`` cached one-minute recordings and the ten-minute one (made if missing)."""
+def recordings(n: int) -> tuple[list[Path], Path, bool]:
+    """The first ``n`` cached one-minute recordings and the ten-minute one (made if missing),
+    and whether any had to be made."""
     folder = CACHE / f"v1-{int(DURATION_S)}s"
     folder.mkdir(parents=True, exist_ok=True)
     paths = [folder / f"run_{i:03d}.mcap" for i in range(n)]
     long = CACHE / f"long-{int(LONG_S)}s.mcap"
     missing = [(i, p) for i, p in enumerate(paths) if not p.exists()]
-    if missing or not long.exists():
+    made = bool(missing) or not long.exists()
+    if made:
         t0 = time.perf_counter()
         print(f"generating {len(missing)} one-minute recordings into {folder} ...", flush=True)
         with cf.ProcessPoolExecutor(2) as ex:
@@ -102,7 +106,7 @@ def recordings(n: int) -> tuple[list[Path], Path]:
             for j in jobs:
                 j.result()
         print(f"  done in {time.perf_counter() - t0:.0f} s", flush=True)
-    return paths, long
+    return paths, long, made
 
 
 def _files(root: Path) -> dict[str, bytes]:
@@ -262,13 +266,43 @@ def main(quick: bool, n: int | None = None) -> int:
     n = n or (N_QUICK if quick else N_FULL)
     from gearbench.batch.executors import tls_available
 
-    paths, long = recordings(n)
+    paths, long, generated = recordings(n)
     size_mb = sum(p.stat().st_size for p in paths) / 2**20
     print(
         f"{n} recordings of {DURATION_S:g} s ({size_mb:.0f} MiB) + one of {LONG_S:g} s; load "
         f"average {', '.join(f'{x:.1f}' for x in os.getloadavg())}; {os.cpu_count()} cores; "
         f"LocalCluster TLS {'on' if tls_available() else 'off (no cryptography)'}"
     )
+    if generated:  # minutes of both cores at full load: let the machine's clock recover
+        print(f"resting {REST_S:g} s after generating the recordings", flush=True)
+        time.sleep(REST_S)
+    # warm clusters first: the per-worker throughput once the workers are up (the targets);
+    # the medians of WARM_ROUNDS rounds in which the 1- and the 2-worker cluster take turns.
+    # First, because this 2-core machine runs ~1.4x slower after a minute of load on both
+    # cores (it recovers within ~20 s; docs/batch.md): the phases below would otherwise slow
+    # the one measured after them. The same slowing within the warm rounds is measured.
+    rounds = steady_state(paths)
+    warm: dict[int, tuple[float, float, float]] = {}
+    for w, runs_w in rounds.items():
+        for r, (rate, cpu_rec, load) in enumerate(runs_w):
+            print(
+                f"warm cluster, {w} worker(s), round {r + 1}: {n} recordings {rate:7.3f} "
+                f"recordings/s wall ({rate / w:.3f} per worker); {cpu_rec * 1e3:.1f} ms CPU per "
+                f"recording (all processes); load average {load:.1f}",
+                flush=True,
+            )
+        warm[w] = (
+            statistics.median(x[0] for x in runs_w),
+            statistics.median(x[1] for x in runs_w),
+            statistics.median(x[2] for x in runs_w),
+        )
+        print(
+            f"warm cluster, {w} worker(s), median of {len(runs_w)}: {warm[w][0]:7.3f} "
+            f"recordings/s wall ({warm[w][0] / w:.3f} per worker); {warm[w][1] * 1e3:.1f} ms "
+            f"CPU per recording (all processes: {1 / warm[w][1]:.2f} recordings per CPU-s)",
+            flush=True,
+        )
+
     st = stages(paths, long)
     per_rec = st["hash"] + st["run_id"] + st["task"] + st["write"]
     print(f"CPU per one-minute recording (median of {N_STAGES}, 1 BLAS thread):")
@@ -326,30 +360,6 @@ def main(quick: bool, n: int | None = None) -> int:
             )
     finally:
         shutil.rmtree(work, ignore_errors=True)
-
-    # warm clusters: the per-worker throughput once the workers are up (the targets); the
-    # medians of WARM_ROUNDS rounds in which the 1- and the 2-worker cluster take turns
-    rounds = steady_state(paths)
-    warm: dict[int, tuple[float, float, float]] = {}
-    for w, runs_w in rounds.items():
-        for r, (rate, cpu_rec, load) in enumerate(runs_w):
-            print(
-                f"warm cluster, {w} worker(s), round {r + 1}: {n} recordings {rate:7.3f} "
-                f"recordings/s wall ({rate / w:.3f} per worker); {cpu_rec * 1e3:.1f} ms CPU per "
-                f"recording (all processes); load average {load:.1f}",
-                flush=True,
-            )
-        warm[w] = (
-            statistics.median(x[0] for x in runs_w),
-            statistics.median(x[1] for x in runs_w),
-            statistics.median(x[2] for x in runs_w),
-        )
-        print(
-            f"warm cluster, {w} worker(s), median of {len(runs_w)}: {warm[w][0]:7.3f} "
-            f"recordings/s wall ({warm[w][0] / w:.3f} per worker); {warm[w][1] * 1e3:.1f} ms "
-            f"CPU per recording (all processes: {1 / warm[w][1]:.2f} recordings per CPU-s)",
-            flush=True,
-        )
 
     bare = 1.0 / st["analysis"]  # recordings/s of the analysis alone, one core
     ratio = thr["dask 2 workers"] / thr["dask 1 worker"]
