@@ -148,6 +148,30 @@ class TimeIntegrator:
         kernel(self._sos, a, self._zi_v, self._zi_d, v, d)
         return v, d
 
+    def process_sums(self, acc: NDArray[np.floating], skip: int) -> NDArray[np.float64] | None:
+        """Integrate the next block keeping only the power sums of its samples from ``skip``.
+
+        ``out[q, :, c]``: (sum, sum of squares, min, max) of velocity (``q = 0``) and
+        displacement (``q = 1``) of channel ``c`` (see
+        :func:`processing.integration_kernel.integrate_pair3_sums`), for the analysis' moments;
+        the filter states advance as in :meth:`process`. None when the cascade is not the
+        three-section one that kernel is for (then call :meth:`process`) or the block is not a
+        float array of this integrator's channels.
+        """
+        a = np.asarray(acc)
+        if (
+            self._sos.shape[0] != 3
+            or a.dtype not in (np.float32, np.float64)
+            or a.ndim != 2
+            or a.shape[0] != self.n_channels
+        ):
+            return None
+        from processing.integration_kernel import integrate_pair3_sums
+
+        out = np.empty((2, 4, self.n_channels))
+        integrate_pair3_sums(self._sos, np.ascontiguousarray(a), self._zi_v, self._zi_d, skip, out)
+        return out
+
     def settle_samples(self) -> int:
         """Samples after which the start transient has decayed below 1e-3 (rule of thumb)."""
         # Butterworth high-pass impulse responses decay with time constant ~ order/(2 pi f_c);

@@ -106,3 +106,70 @@ def integrate_pair3(
         zi_v[1, c, 1], zi_v[2, c, 0], zi_v[2, c, 1] = q1, p2, q2
         zi_d[0, c, 0], zi_d[0, c, 1], zi_d[1, c, 0] = r0, t0, r1
         zi_d[1, c, 1], zi_d[2, c, 0], zi_d[2, c, 1] = t1, r2, t2
+
+
+CHUNK = 1024  # processing.moments_kernel's: the sums below round the same way
+
+
+@njit(cache=True, nogil=True)
+def integrate_pair3_sums(
+    sos: NDArray[np.float64],
+    x: NDArray[np.floating],
+    zi_v: NDArray[np.float64],
+    zi_d: NDArray[np.float64],
+    skip: int,
+    out: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled (numba does not run the Python body)
+    """:func:`integrate_pair3` keeping only what the analysis reads of velocity/displacement.
+
+    For the samples from ``skip`` on, ``out[q, :, c]`` is (sum, sum of squares, min, max) of
+    quantity ``q`` (0 velocity, 1 displacement) of channel ``c``, summed as
+    :func:`processing.moments_kernel.block_moments` sums the stored slice (chunks of
+    :data:`CHUNK` from ``skip``, in order): the same doubles, without writing and reading
+    back two float64 arrays of the block.
+    """
+    n_channels, n = x.shape
+    s0, s1, s2 = sos[0], sos[1], sos[2]
+    for c in range(n_channels):
+        p0, q0, p1, q1, p2, q2 = (
+            zi_v[0, c, 0], zi_v[0, c, 1], zi_v[1, c, 0], zi_v[1, c, 1], zi_v[2, c, 0], zi_v[2, c, 1]
+        )  # fmt: skip
+        r0, t0, r1, t1, r2, t2 = (
+            zi_d[0, c, 0], zi_d[0, c, 1], zi_d[1, c, 0], zi_d[1, c, 1], zi_d[2, c, 0], zi_d[2, c, 1]
+        )  # fmt: skip
+        tv = tv2 = td = td2 = 0.0  # running totals
+        sv = sv2 = sd = sd2 = 0.0  # the chunk's sums
+        lov = lod = np.inf
+        hiv = hid = -np.inf
+        for k in range(n):
+            y = 1.0 * x[c, k]
+            y, p0, q0 = _section(s0[0], s0[1], s0[2], s0[4], s0[5], y, p0, q0)
+            y, p1, q1 = _section(s1[0], s1[1], s1[2], s1[4], s1[5], y, p1, q1)
+            y, p2, q2 = _section(s2[0], s2[1], s2[2], s2[4], s2[5], y, p2, q2)
+            v = y
+            y, r0, t0 = _section(s0[0], s0[1], s0[2], s0[4], s0[5], y, r0, t0)
+            y, r1, t1 = _section(s1[0], s1[1], s1[2], s1[4], s1[5], y, r1, t1)
+            y, r2, t2 = _section(s2[0], s2[1], s2[2], s2[4], s2[5], y, r2, t2)
+            if k < skip:
+                continue
+            j = k - skip
+            if j > 0 and j % CHUNK == 0:
+                tv += sv
+                tv2 += sv2
+                td += sd
+                td2 += sd2
+                sv = sv2 = sd = sd2 = 0.0
+            sv += v
+            sv2 += v * v
+            sd += y
+            sd2 += y * y
+            lov = min(lov, v)
+            hiv = max(hiv, v)
+            lod = min(lod, y)
+            hid = max(hid, y)
+        out[0, 0, c], out[0, 1, c], out[0, 2, c], out[0, 3, c] = tv + sv, tv2 + sv2, lov, hiv
+        out[1, 0, c], out[1, 1, c], out[1, 2, c], out[1, 3, c] = td + sd, td2 + sd2, lod, hid
+        zi_v[0, c, 0], zi_v[0, c, 1], zi_v[1, c, 0] = p0, q0, p1
+        zi_v[1, c, 1], zi_v[2, c, 0], zi_v[2, c, 1] = q1, p2, q2
+        zi_d[0, c, 0], zi_d[0, c, 1], zi_d[1, c, 0] = r0, t0, r1
+        zi_d[1, c, 1], zi_d[2, c, 0], zi_d[2, c, 1] = t1, r2, t2

@@ -83,8 +83,42 @@ class MomentAccumulator:
         xb = x if x.dtype in (np.float32, np.float64) else np.asarray(x, dtype=np.float64)
         sums = np.empty((4, xb.shape[0]))
         block_moments(xb, higher, sums)  # two passes, no temporaries (processing.moments_kernel)
-        mb, m2b, m3b, m4b = sums
         lo_b, hi_b = extremes if extremes is not None else (x.min(axis=-1), x.max(axis=-1))
+        mb, m2b, m3b, m4b = sums
+        self.merge(nb, mb, m2b, m3b, m4b, lo_b, hi_b)
+
+    def merge_power_sums(
+        self,
+        nb: int,
+        total: NDArray[np.float64],
+        total_sq: NDArray[np.float64],
+        lo_b: NDArray[np.floating],
+        hi_b: NDArray[np.floating],
+    ) -> None:
+        """Merge a block given by its per-channel sum, sum of squares, min and max.
+
+        The same as :meth:`update` with ``higher=False`` on the block whose
+        :func:`~processing.moments_kernel.block_moments` sums these are (the compiled
+        integration's moments, :meth:`processing.integration.TimeIntegrator.process_sums`).
+        """
+        mb = total / nb
+        m2b = np.maximum(total_sq - nb * mb * mb, 0.0)
+        zero = np.zeros_like(m2b)
+        self.merge(nb, mb, m2b, zero, zero, lo_b, hi_b)
+
+    def merge(
+        self,
+        nb: int,
+        mb: NDArray[np.float64],
+        m2b: NDArray[np.float64],
+        m3b: NDArray[np.float64],
+        m4b: NDArray[np.float64],
+        lo_b: NDArray[np.floating],
+        hi_b: NDArray[np.floating],
+    ) -> None:
+        """Merge a block of ``nb`` samples given by its mean, central moment sums and extremes."""
+        if nb == 0:
+            return
         self.min = np.minimum(self.min, lo_b)
         self.max = np.maximum(self.max, hi_b)
         na = self.n

@@ -134,3 +134,35 @@ def test_bad_inputs_raise() -> None:
         integrate_time(np.array([0.0, np.nan, 1.0]), FS)
     with pytest.raises(ProcessingError, match="too short"):
         integrate_frequency(np.ones(100), FS, band_hz=(10.0, 1000.0))
+
+
+@pytest.mark.parametrize("skip", [0, 5, 1024, 2500, 20_000])
+def test_integration_power_sums_equal_the_stored_waveforms(
+    rng: np.random.Generator, skip: int
+) -> None:
+    """Issue 18: the fused kernel's (sum, sum of squares, min, max) of velocity and
+    displacement are the doubles block_moments gives on the stored waveforms (same chunks from
+    ``skip``, same order), and the filter states advance as with ``process``."""
+    from processing.moments_kernel import block_moments
+
+    x = (20.0 * rng.standard_normal((3, 7_000)) + 3.0).astype(np.float32)
+    fused = TimeIntegrator(3, FS, highpass_hz=2.0)
+    stored = TimeIntegrator(3, FS, highpass_hz=2.0)
+    for part in np.split(x, [3_000], axis=1):  # states carried across blocks
+        k = min(skip, part.shape[1])
+        sums = fused.process_sums(part, k)
+        assert sums is not None
+        v, d = stored.process(part)
+        for q, w in ((0, v[:, k:]), (1, d[:, k:])):
+            if w.shape[1] == 0:
+                continue
+            ref = np.empty((4, 3))
+            block_moments(w, False, ref)
+            n = w.shape[1]
+            assert np.array_equal(sums[q, 0] / n, ref[0])  # the mean
+            assert np.array_equal(np.maximum(sums[q, 1] - n * ref[0] * ref[0], 0.0), ref[1])
+            assert np.array_equal(sums[q, 2], w.min(axis=1))
+            assert np.array_equal(sums[q, 3], w.max(axis=1))
+    assert np.array_equal(fused._zi_v, stored._zi_v) and np.array_equal(fused._zi_d, stored._zi_d)
+    # other cascades (order 2: two sections) have no fused kernel: the caller stores them
+    assert TimeIntegrator(3, FS, highpass_hz=2.0, order=2).process_sums(x, 0) is None

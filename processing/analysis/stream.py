@@ -96,9 +96,16 @@ class _Group:
         self.settle = self.integ.settle_samples()
 
     def integrate(self, x: NDArray[np.floating], n0: int) -> None:
-        v, d = self.integ.process(x[self.sl])
         skip = max(0, self.settle - n0)
-        if skip < x.shape[1]:
+        nb = x.shape[1] - skip
+        sums = self.integ.process_sums(x[self.sl], skip)  # no velocity/displacement arrays
+        if sums is not None:
+            if nb > 0:
+                for acc, q in ((self.vel, sums[0]), (self.disp, sums[1])):
+                    acc.merge_power_sums(nb, q[0], q[1], q[2], q[3])
+            return
+        v, d = self.integ.process(x[self.sl])
+        if nb > 0:
             self.vel.update(v[:, skip:], higher=False)
             self.disp.update(d[:, skip:], higher=False)
 
