@@ -18,7 +18,8 @@ import pytest
 
 import gearbench.batch.analyze as batch_analyze
 from gearbench.batch.analyze import AnalyzeOptions, analyze_batch, stream_jobs
-from gearbench.batch.runner import Failure, Job, RunRows
+from gearbench.batch.executors import ExecutorSpec
+from gearbench.batch.runner import Failure, Job, RunRows, run_batch
 
 
 def _blake(p: Path) -> str:
@@ -66,7 +67,8 @@ def test_the_first_task_runs_before_the_last_recording_is_hashed(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Hashing every recording but the first takes 0.4 s; the batch's first task must start
-    before those hashes end (it waited for all of them before)."""
+    before those hashes end (it waited for all of them before). run_batch with the streamed
+    jobs, in-process so the test needs no cluster: the executor takes them lazily either way."""
     paths = [p for p in _files(tmp_path) if p.exists()][:3]
     events: dict[str, float] = {}
     lock = threading.Lock()
@@ -79,12 +81,45 @@ def test_the_first_task_runs_before_the_last_recording_is_hashed(
             events["last_hash"] = time.perf_counter()
         return real_hash(p)
 
-    def task(path: str, key: str, options: Any, run_id: str, recorded: str) -> RunRows:
-        events.setdefault("first_task", time.perf_counter())
-        return RunRows(source="measured", fault="none", rows=None, parquet=b"PAR1", n_rows=1)
-
     monkeypatch.setattr(batch_analyze, "content_hash", slow_hash)
-    monkeypatch.setattr(batch_analyze, "analyze_task", task)
-    summary = analyze_batch(paths, tmp_path / "ds")
-    assert len(summary.done) == 3 and not summary.failed
-    assert events["first_task"] < events["last_hash"] - 0.2
+    summary = run_batch("analyze", stream_jobs(paths, AnalyzeOptions()), _task, tmp_path / "ds")
+    assert len(summary.done) == 3 and not summary.failed and summary.total == 3
+    assert _FIRST_TASK[0] < events["last_hash"] - 0.2
+
+
+_FIRST_TASK: list[float] = []
+
+
+def _task(path: str, key: str, options: Any, run_id: str, recorded: str) -> RunRows:
+    if not _FIRST_TASK:
+        _FIRST_TASK.append(time.perf_counter())
+    return RunRows(source="measured", fault="none", rows=None, parquet=b"PAR1", n_rows=1)
+
+
+@pytest.mark.parametrize(("kind", "streamed"), [("local", False), ("dask", True)])
+def test_a_cluster_batch_streams_an_in_process_one_hashes_first(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, kind: str, streamed: bool
+) -> None:
+    """In-process the hashing threads would only contend with the task's thread."""
+    paths = [p for p in _files(tmp_path) if p.exists()]
+    calls: list[str] = []
+    real_stream, real_plan = batch_analyze.stream_jobs, batch_analyze.plan_jobs
+
+    def spy_stream(*a: Any, **k: Any) -> Any:
+        calls.append("stream")
+        return real_stream(*a, **k)
+
+    def spy_plan(*a: Any, **k: Any) -> Any:
+        calls.append("plan")
+        return real_plan(*a, **k)
+
+    def fake_run(kind_: str, jobs: Any, *a: Any, **k: Any) -> Any:
+        calls.append(f"ran {len(list(jobs))}")
+        return "summary"
+
+    monkeypatch.setattr(batch_analyze, "stream_jobs", spy_stream)
+    monkeypatch.setattr(batch_analyze, "plan_jobs", spy_plan)
+    monkeypatch.setattr(batch_analyze, "run_batch", fake_run)
+    spec = ExecutorSpec(kind=kind, workers=1 if kind == "dask" else None)  # type: ignore[arg-type]
+    assert analyze_batch(paths, tmp_path / "ds", executor=spec) == "summary"
+    assert calls[0] == ("stream" if streamed else "plan") and calls[-1] == f"ran {len(paths)}"

@@ -437,7 +437,15 @@ def analyze_batch(
     recordings = collect_recordings(paths)
     manifest = options.manifest()
     check_manifest(dataset, "analyze", manifest, create=False)  # written with the first run
-    jobs = stream_jobs(recordings, options, dataset)
+    jobs: Generator[Job | Failure, None, None]
+    if executor is None or executor.kind == "local":
+        # in-process the tasks run on this thread: hashing threads beside it only contend for
+        # the GIL and the cores (measured: 0.8x the throughput of hashing everything first)
+        planned, failures = plan_jobs(recordings, options, dataset)
+        eager: list[Job | Failure] = [*failures, *planned]
+        jobs = (j for j in eager)
+    else:
+        jobs = stream_jobs(recordings, options, dataset)
     try:
         return run_batch(
             "analyze",
