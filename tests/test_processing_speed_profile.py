@@ -310,3 +310,27 @@ def test_the_record_phase_screens_the_tsa_span_like_its_own_phase(
     assert json.dumps(screened.to_dict(), sort_keys=True, default=str) == json.dumps(
         full.to_dict(), sort_keys=True, default=str
     )
+
+
+def test_the_polyphase_baseband_is_the_fir_at_every_decimated_sample() -> None:
+    """Issue 18: MeshBaseband's polyphase decimation against the direct float64 sum
+    y[n] = sum_j h[j] z[n - j] at its output samples n = first, first + D, ..., fed in odd
+    blocks: equal to float32 rounding (2e-6 of the largest output)."""
+    from processing.speed_profile import MeshBaseband
+
+    rng = np.random.default_rng(7)
+    n = 40_000
+    x = (3.0 * rng.standard_normal(n) + np.cos(2 * np.pi * 733.0 * np.arange(n) / FS))[None, :]
+    bb = MeshBaseband(FS, 1, 733.33, 50.0)
+    for a, b in ((0, 5_000), (5_000, 5_003), (5_003, 31_111), (31_111, n)):
+        bb.feed(x[:, a:b].astype(np.float32), a)
+    t0, rate, z = bb.result()
+    k, d = bb.taps.size, bb.decimation
+    mixed = x[0].astype(np.float32).astype(np.float64) * np.exp(
+        -2j * np.pi * 733.33 / FS * np.arange(n)
+    )
+    full = np.convolve(mixed, bb.taps.astype(np.float64))[:n]  # y[m] for m = 0..n-1
+    first = round(t0 * FS + (k - 1) / 2)
+    ref = full[first : first + d * z.shape[1] : d]
+    assert first >= k - 1 and ref.size == z.shape[1] > 900 and rate == FS / d
+    assert np.max(np.abs(z[0] - ref)) <= 2e-6 * np.max(np.abs(ref))
