@@ -69,6 +69,22 @@ def _section(
     return y, b1 * x - a1 * y + z1, b2 * x - a2 * y
 
 
+@njit(inline="always")
+def _states(
+    zi: NDArray[np.float64], c: int
+) -> tuple[float, float, float, float, float, float]:  # pragma: no cover - compiled
+    """Channel ``c``'s six states of a three-section cascade (``sosfilt``'s ``zi`` layout)."""
+    return zi[0, c, 0], zi[0, c, 1], zi[1, c, 0], zi[1, c, 1], zi[2, c, 0], zi[2, c, 1]
+
+
+@njit(inline="always")
+def _put_states(
+    zi: NDArray[np.float64], c: int, a: float, b: float, e: float, f: float, g: float, h: float
+) -> None:  # pragma: no cover - compiled
+    """Store channel ``c``'s six states (the inverse of :func:`_states`)."""
+    zi[0, c, 0], zi[0, c, 1], zi[1, c, 0], zi[1, c, 1], zi[2, c, 0], zi[2, c, 1] = a, b, e, f, g, h
+
+
 @njit(cache=True, nogil=True)
 def integrate_pair3(
     sos: NDArray[np.float64],
@@ -86,12 +102,8 @@ def integrate_pair3(
     n_channels, n = x.shape
     s0, s1, s2 = sos[0], sos[1], sos[2]
     for c in range(n_channels):
-        p0, q0, p1, q1, p2, q2 = (
-            zi_v[0, c, 0], zi_v[0, c, 1], zi_v[1, c, 0], zi_v[1, c, 1], zi_v[2, c, 0], zi_v[2, c, 1]
-        )  # fmt: skip
-        r0, t0, r1, t1, r2, t2 = (
-            zi_d[0, c, 0], zi_d[0, c, 1], zi_d[1, c, 0], zi_d[1, c, 1], zi_d[2, c, 0], zi_d[2, c, 1]
-        )  # fmt: skip
+        p0, q0, p1, q1, p2, q2 = _states(zi_v, c)
+        r0, t0, r1, t1, r2, t2 = _states(zi_d, c)
         for k in range(n):
             y = 1.0 * x[c, k]
             y, p0, q0 = _section(s0[0], s0[1], s0[2], s0[4], s0[5], y, p0, q0)
@@ -102,10 +114,8 @@ def integrate_pair3(
             y, r1, t1 = _section(s1[0], s1[1], s1[2], s1[4], s1[5], y, r1, t1)
             y, r2, t2 = _section(s2[0], s2[1], s2[2], s2[4], s2[5], y, r2, t2)
             d[c, k] = y
-        zi_v[0, c, 0], zi_v[0, c, 1], zi_v[1, c, 0] = p0, q0, p1
-        zi_v[1, c, 1], zi_v[2, c, 0], zi_v[2, c, 1] = q1, p2, q2
-        zi_d[0, c, 0], zi_d[0, c, 1], zi_d[1, c, 0] = r0, t0, r1
-        zi_d[1, c, 1], zi_d[2, c, 0], zi_d[2, c, 1] = t1, r2, t2
+        _put_states(zi_v, c, p0, q0, p1, q1, p2, q2)
+        _put_states(zi_d, c, r0, t0, r1, t1, r2, t2)
 
 
 CHUNK = 1024  # processing.moments_kernel's: the sums below round the same way
@@ -131,12 +141,8 @@ def integrate_pair3_sums(
     n_channels, n = x.shape
     s0, s1, s2 = sos[0], sos[1], sos[2]
     for c in range(n_channels):
-        p0, q0, p1, q1, p2, q2 = (
-            zi_v[0, c, 0], zi_v[0, c, 1], zi_v[1, c, 0], zi_v[1, c, 1], zi_v[2, c, 0], zi_v[2, c, 1]
-        )  # fmt: skip
-        r0, t0, r1, t1, r2, t2 = (
-            zi_d[0, c, 0], zi_d[0, c, 1], zi_d[1, c, 0], zi_d[1, c, 1], zi_d[2, c, 0], zi_d[2, c, 1]
-        )  # fmt: skip
+        p0, q0, p1, q1, p2, q2 = _states(zi_v, c)
+        r0, t0, r1, t1, r2, t2 = _states(zi_d, c)
         tv = tv2 = td = td2 = 0.0  # running totals
         sv = sv2 = sd = sd2 = 0.0  # the chunk's sums
         lov = lod = np.inf
@@ -169,7 +175,5 @@ def integrate_pair3_sums(
             hid = max(hid, y)
         out[0, 0, c], out[0, 1, c], out[0, 2, c], out[0, 3, c] = tv + sv, tv2 + sv2, lov, hiv
         out[1, 0, c], out[1, 1, c], out[1, 2, c], out[1, 3, c] = td + sd, td2 + sd2, lod, hid
-        zi_v[0, c, 0], zi_v[0, c, 1], zi_v[1, c, 0] = p0, q0, p1
-        zi_v[1, c, 1], zi_v[2, c, 0], zi_v[2, c, 1] = q1, p2, q2
-        zi_d[0, c, 0], zi_d[0, c, 1], zi_d[1, c, 0] = r0, t0, r1
-        zi_d[1, c, 1], zi_d[2, c, 0], zi_d[2, c, 1] = t1, r2, t2
+        _put_states(zi_v, c, p0, q0, p1, q1, p2, q2)
+        _put_states(zi_d, c, r0, t0, r1, t1, r2, t2)
