@@ -437,13 +437,12 @@ def analyze_batch(
     recordings = collect_recordings(paths)
     manifest = options.manifest()
     check_manifest(dataset, "analyze", manifest, create=False)  # written with the first run
-    jobs: Generator[Job | Failure, None, None]
+    jobs: Sequence[Job | Failure] | Generator[Job | Failure, None, None]
     if executor is None or executor.kind == "local":
         # in-process the tasks run on this thread: hashing threads beside it only contend for
         # the GIL and the cores (measured: 0.8x the throughput of hashing everything first)
         planned, failures = plan_jobs(recordings, options, dataset)
-        eager: list[Job | Failure] = [*failures, *planned]
-        jobs = (j for j in eager)
+        jobs = [*failures, *planned]
     else:
         jobs = stream_jobs(recordings, options, dataset)
     try:
@@ -460,4 +459,5 @@ def analyze_batch(
             expected=len(recordings),
         )
     finally:
-        jobs.close()  # a batch that stopped early: the hashing threads stop too
+        if isinstance(jobs, Generator):
+            jobs.close()  # a batch that stopped early: the hashing threads stop too

@@ -287,10 +287,14 @@ def run_batch(
                 seen.add(job.key)
                 yield job
 
-    todo = intake()
-    first = next(todo, None)  # the pool (a cluster's start-up) only when there is work
-    # items still to come, the first job included (what the bar and the chunk size count)
-    left = max(expected - (total - len(pre_failed)) + 1, 1)
+    todo: Iterator[Job] = intake()
+    if isinstance(jobs, Sequence):  # all known: count exactly what will run, as before
+        runnable = list(todo)
+        todo, first, left = iter(runnable[1:]), (runnable[0] if runnable else None), len(runnable)
+    else:
+        first = next(todo, None)  # the pool (a cluster's start-up) only when there is work
+        # items still to come, the first job included (what the bar and the chunk size count)
+        left = max(expected - (total - len(pre_failed)) + 1, 1)
 
     def record(job: Job, out: RunRows | TaskFailed) -> None:
         nonlocal rows
