@@ -211,22 +211,16 @@ def encode_run(rows: pd.DataFrame, *, extra: pa.Schema | None = None) -> bytes:
     308 rows) instead of a pickled frame (140 KiB), and leaves the client only the write.
     """
     schema = file_schema(extra)
+    nulls, copy_id = _fills(rows.columns)
     fill: dict[str, Any] = {
-        c: pd.Series([None] * len(rows), index=rows.index, dtype=object)
-        for c in OPTIONAL_FEATURE_COLUMNS
-        if c not in rows.columns
+        c: pd.Series([None] * len(rows), index=rows.index, dtype=object) for c in nulls
     }
-    if "recorded_run_id" not in rows.columns and "run_id" in rows.columns:
+    if copy_id:
         fill["recorded_run_id"] = rows["run_id"]  # a run without an id of its own
     rows = rows.assign(**fill)
-    missing = [n for n in schema.names if n not in rows.columns]
-    if missing:
-        raise UsageError(f"run rows lack column(s) {', '.join(missing)}")
+    _check_complete(schema, rows.columns)
     table = pa.Table.from_pandas(rows.loc[:, schema.names], schema=schema, preserve_index=False)
-    table = table.replace_schema_metadata(None)  # no pandas metadata: files byte-reproducible
-    sink = pa.BufferOutputStream()
-    pq.write_table(table, sink, compression="zstd")
-    return bytes(sink.getvalue())
+    return _file_bytes(table.replace_schema_metadata(None))  # no pandas metadata: reproducible
 
 
 def encode_run_columns(cols: dict[str, Any], *, extra: pa.Schema | None = None) -> bytes:
@@ -238,17 +232,33 @@ def encode_run_columns(cols: dict[str, Any], *, extra: pa.Schema | None = None) 
     """
     schema = file_schema(extra)
     n = len(next(iter(cols.values()))) if cols else 0
-    fill: dict[str, Any] = dict.fromkeys(
-        (c for c in OPTIONAL_FEATURE_COLUMNS if c not in cols), [None] * n
-    )
-    if "recorded_run_id" not in cols and "run_id" in cols:
-        fill["recorded_run_id"] = cols["run_id"]
-    full = {**cols, **fill}
-    missing = [f.name for f in schema if f.name not in full]
+    nulls, copy_id = _fills(cols)
+    full = {**cols, **dict.fromkeys(nulls, [None] * n)}
+    if copy_id:
+        full["recorded_run_id"] = cols["run_id"]
+    _check_complete(schema, full)
+    arrays = [pa.array(full[f.name], type=f.type, from_pandas=True) for f in schema]
+    return _file_bytes(pa.Table.from_arrays(arrays, schema=schema))
+
+
+def _fills(present: Any) -> tuple[list[str], bool]:
+    """What a run's columns lack: optional columns (written as null), ``recorded_run_id``.
+
+    The flag is True when ``recorded_run_id`` is missing but ``run_id`` is there (a run
+    without an id of its own: the run id is copied).
+    """
+    nulls = [c for c in OPTIONAL_FEATURE_COLUMNS if c not in present]
+    return nulls, "recorded_run_id" not in present and "run_id" in present
+
+
+def _check_complete(schema: pa.Schema, present: Any) -> None:
+    missing = [n for n in schema.names if n not in present]
     if missing:
         raise UsageError(f"run rows lack column(s) {', '.join(missing)}")
-    arrays = [pa.array(full[f.name], type=f.type, from_pandas=True) for f in schema]
-    table = pa.Table.from_arrays(arrays, schema=schema)
+
+
+def _file_bytes(table: pa.Table) -> bytes:
+    """The run file's bytes: ``table`` as zstd-compressed Parquet."""
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression="zstd")
     return bytes(sink.getvalue())

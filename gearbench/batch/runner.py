@@ -254,8 +254,8 @@ def run_batch(
         ``_batch.json`` is written just before the first run is, so a batch that writes no
         run (unreachable scheduler, every item failing) leaves no dataset behind.
     expected : int, optional
-        How many items ``jobs`` holds (default: ``len(jobs)`` for a sequence), for the chunk
-        size and the progress bar while a lazy source is still being read.
+        How many items a lazy ``jobs`` holds, for the chunk size and the progress bar while
+        it is still being read (a sequence is counted exactly before anything runs).
     """
     t0 = time.perf_counter() if started is None else started
     have = done_keys(dataset)
@@ -267,8 +267,6 @@ def run_batch(
     rows = 0
     total = len(pre_failed)
     description, n_workers = "none (nothing to run)", 0
-    if expected is None:
-        expected = len(jobs) if isinstance(jobs, Sequence) else 0
     on_skip: Callable[[], None] = lambda: None  # noqa: E731 - the bar's, once it is open
     # (items skipped or failing before it opens are not in its total)
 
@@ -294,7 +292,7 @@ def run_batch(
     else:
         first = next(todo, None)  # the pool (a cluster's start-up) only when there is work
         # items still to come, the first job included (what the bar and the chunk size count)
-        left = max(expected - (total - len(pre_failed)) + 1, 1)
+        left = max((expected or 0) - (total - len(pre_failed)) + 1, 1)
 
     def record(job: Job, out: RunRows | TaskFailed) -> None:
         nonlocal rows
