@@ -145,8 +145,34 @@ class JobResult:
         }
 
 
+def release_freed_memory() -> bool:
+    """Give the heap memory freed so far back to the system (glibc's ``malloc_trim``).
+
+    A stage's large temporaries are freed when it ends, but glibc keeps much of that memory
+    in its heap (its mmap threshold grows with the arrays freed), so the next stage would
+    start from the previous one's peak. Trimming between stages lowers a long ``validate``'s
+    peak RSS by 10-20 MB (docs/endurance.md) for well under a millisecond. A no-op (False) on
+    a C library without ``malloc_trim`` (macOS, musl, Windows).
+    """
+    global _TRIM
+    if _TRIM is None:
+        try:
+            import ctypes
+
+            _TRIM = ctypes.CDLL(None).malloc_trim
+        except (AttributeError, OSError, TypeError):
+            _TRIM = False
+    if _TRIM is False:
+        return False
+    _TRIM(0)
+    return True
+
+
+_TRIM: Any = None  # glibc's malloc_trim, found on first use (False: not available)
+
+
 class Stages:
-    """Times the stages and reports them to a progress callback."""
+    """Times the stages and reports them to a progress callback (and trims the heap after each)."""
 
     def __init__(self, progress: Progress | None, total: int) -> None:
         self.progress = progress
@@ -170,6 +196,7 @@ class Stages:
             raise
         dt = time.perf_counter() - t0
         self.done.append((name, "ok", dt))
+        release_freed_memory()
         if self.progress:
             self.progress(f"[{i}/{self.total}] {name}: done in {dt:.1f} s")
 

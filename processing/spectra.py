@@ -232,7 +232,9 @@ class SpectrumAccumulator:
     Feed consecutive blocks with :meth:`update` (any block lengths); complete segments of
     ``nperseg`` samples advancing by ``nperseg - round(overlap * nperseg)`` are windowed,
     transformed (``scipy.fft.rfft``, single precision for float32 input) and their squared
-    amplitudes summed in float64. Memory is about ``batch`` segments, whatever the record length.
+    amplitudes summed in float64. Memory is about ``batch`` segments, whatever the record length,
+    and a transform never takes more than :data:`BATCH_BYTES` of windowed segments at once
+    (fewer segments per call for float64 blocks or many channels).
 
     Parameters
     ----------
@@ -249,8 +251,13 @@ class SpectrumAccumulator:
         If given, the frequency of the largest bin inside this band is recorded per segment and
         channel (parabolic interpolation on log power): a cheap speed track.
     batch : int
-        Segments transformed per FFT call.
+        Segments transformed per FFT call (at most; see :data:`BATCH_BYTES`).
     """
+
+    #: Windowed segments per transform, in bytes (all channels): 4 channels of 4 s at 8192 Hz
+    #: in float32 take 16 segments, in float64 8. The transform's own copies (the windowed
+    #: segments, their spectrum, the squared magnitudes) are ~2.5x this: about 20 MiB.
+    BATCH_BYTES = 2 << 20
 
     def __init__(
         self,
@@ -320,8 +327,10 @@ class SpectrumAccumulator:
         n_seg = (buf.shape[-1] - self.nperseg) // self.hop + 1
         single = buf.dtype == np.float32
         w = self._w32 if single else self._w64
-        for s0 in range(0, n_seg, self._batch):
-            s1 = min(n_seg, s0 + self._batch)
+        rows = math.prod(self.shape)
+        batch = min(self._batch, max(1, self.BATCH_BYTES // (rows * self.nperseg * w.itemsize)))
+        for s0 in range(0, n_seg, batch):
+            s1 = min(n_seg, s0 + batch)
             start = s0 * self.hop
             stop = (s1 - 1) * self.hop + self.nperseg
             segs = np.lib.stride_tricks.sliding_window_view(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.fft
 import scipy.signal
 
 from processing.errors import ProcessingError
@@ -96,6 +97,30 @@ def test_block_wise_accumulation_equals_one_pass(rng: np.random.Generator) -> No
     assert a.averages == b.averages == (40_000 - 4096) // 2048 + 1
     # Same segments, float64 throughout: equal to summation rounding.
     np.testing.assert_allclose(b.power, a.power, rtol=1e-10)
+
+
+def test_transform_batches_are_capped_in_bytes_and_change_nothing_but_rounding(
+    rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Float64 blocks of many channels are transformed a few segments at a time: the windowed
+    segments of one call stay within BATCH_BYTES, and the spectrum is scipy.signal.welch's."""
+    x = rng.standard_normal((8, 16 * 4096))
+    seen: list[int] = []
+    real_rfft = scipy.fft.rfft
+
+    def rfft(a: np.ndarray, *args: object, **kw: object) -> np.ndarray:
+        seen.append(a.nbytes)
+        return real_rfft(a, *args, **kw)
+
+    monkeypatch.setattr(scipy.fft, "rfft", rfft)
+    monkeypatch.setattr(SpectrumAccumulator, "BATCH_BYTES", 1 << 20)
+    acc = SpectrumAccumulator(8, FS, nperseg=4096, overlap=0.5, window="hann", batch=16)
+    acc.update(x)
+    spec = acc.result()
+    # 8 channels x 4096 x 8 bytes = 256 KiB a segment: 4 segments a call, not 16
+    assert seen and max(seen) <= 1 << 20 and len(seen) == -(-spec.averages // 4)
+    _, p_ref = scipy.signal.welch(x, fs=FS, window="hann", nperseg=4096, detrend=False)
+    np.testing.assert_allclose(spec.psd[:, 1:-1], p_ref[:, 1:-1], rtol=1e-9)
 
 
 def test_psd_matches_scipy_welch(rng: np.random.Generator) -> None:

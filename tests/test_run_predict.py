@@ -320,3 +320,22 @@ def test_validate_reads_the_recording_once(
     assert res.overall == "pass" and res.files["rrd"].stat().st_size > 0
     report = json.loads(res.files["json"].read_text())
     assert report["overall"] == "pass"
+
+
+def test_signal_noise_is_the_seeded_stream_per_channel_in_order() -> None:
+    """The noise is ``standard_normal((channels, n))`` of the seeded generator times each
+    channel's RMS (drawn row by row into one buffer): the same doubles, recomputed here."""
+    h = np.zeros((3, 2), dtype=np.complex128)
+    h[:, 1] = [1.0, 0.5j, -0.25]
+    p = SensorPrediction.bare("lumped", 300.0, ("a", "b", "c"), h)
+    sd = [0.1, 0.02, 0.3]
+    xn = p.signal(FS, 5000, noise_rms_m_s2=sd, seed=7)
+    ref = p.signal(FS, 5000) + np.random.default_rng(7).standard_normal((3, 5000)) * np.c_[sd]
+    assert np.array_equal(xn, ref)
+    # one RMS for every channel still broadcasts; a wrong count is refused
+    one = p.signal(FS, 100, noise_rms_m_s2=[0.1], seed=7)
+    assert np.array_equal(
+        one, p.signal(FS, 100) + np.random.default_rng(7).standard_normal((3, 100)) * 0.1
+    )
+    with pytest.raises(ValueError):
+        p.signal(FS, 100, noise_rms_m_s2=[0.1, 0.2])

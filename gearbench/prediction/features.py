@@ -117,11 +117,13 @@ def predicted_features(
     the ``source`` column is the model name and ``method`` says it is a model prediction.
     """
     from gearbench.stream_pass import analyze_blocks
+    from processing.analysis.stream import Analyzer
 
     n = min(int(n_samples), round(MAX_PREDICTED_S * stream.fs_hz))
     sig = prediction.signal(stream.fs_hz, n, noise_rms_m_s2=noise_rms_m_s2)
+    step = Analyzer.CHUNK  # the analysis' own step: its transients stay those of one chunk
     res = analyze_blocks(
-        [sig],
+        (sig[:, i : i + step] for i in range(0, n, step)),
         stream,
         metadata,
         nominal_rpm=metadata.operating_point.speed_rpm,

@@ -217,8 +217,14 @@ class SensorPrediction:
                 out[:, start : start + n] = (amp @ (anchor[:, None] * table[:, :n])).real
         if noise_rms_m_s2 is not None:
             rng = np.random.default_rng(seed)
-            sd = np.asarray(noise_rms_m_s2, dtype=float).reshape(-1, 1)
-            out += rng.standard_normal(out.shape) * sd
+            sd = np.broadcast_to(np.asarray(noise_rms_m_s2, dtype=float).reshape(-1), out.shape[:1])
+            # row by row into one row's buffer: the values of rng.standard_normal(out.shape)
+            # (C order, one stream) without two temporaries of the whole signal
+            row = np.empty(n_samples)
+            for i in range(out.shape[0]):
+                rng.standard_normal(out=row)
+                row *= sd[i]
+                out[i] += row
         return out
 
 
