@@ -255,8 +255,11 @@ class SpectrumAccumulator:
     """
 
     #: Windowed segments per transform, in bytes (all channels): 4 channels of 4 s at 8192 Hz
-    #: in float32 take 16 segments, in float64 8. The transform's own copies (the windowed
-    #: segments, their spectrum, the squared magnitudes) are ~2.5x this: about 20 MiB.
+    #: take 4 segments a call in float32, 2 in float64. The transform's own copies (windowed
+    #: segments, spectrum, squared magnitudes) are ~2.5x this, about 5 MiB; per segment the
+    #: transform is the same, only the float64 power sums are added in smaller groups
+    #: (rounding, ~1e-16), and it is no slower than 16 segments a call (21.0 against 21.9 ms
+    #: for 60 s of 4 channels).
     BATCH_BYTES = 2 << 20
 
     def __init__(
