@@ -23,7 +23,12 @@ the other phases load both cores: this machine slows by ~1.4x under a minute of 
    in turn, three rounds, medians; CPU of every process by psutil): the per-worker throughput
    once a cluster is up, since a cluster's start-up (processes, imports) is a cost per batch,
    not per recording;
-3. the fleet cost on paper: analysis CPU = a + b * minutes (from the 1- and 10-minute runs),
+3. the speed of each core: the analysis of one recording pinned to each core in turn
+   (``os.sched_setaffinity``, a child process, median of 5), before and after the warm rounds.
+   The two vCPUs of this machine do not run at the same speed: for minutes at a time one
+   analyses in ~90 ms and the other in ~130 ms (the host's other load; no steal time is
+   accounted), and two workers are only as fast per worker as the two cores together;
+4. the fleet cost on paper: analysis CPU = a + b * minutes (from the 1- and 10-minute runs),
    hashing at the measured MB/s, for 10,000 hour-long recordings on N workers.
 
 The machine has 2 cores shared with other sessions: the load average is printed before and
@@ -260,6 +265,49 @@ def steady_state(
     return out
 
 
+_CORE_PROBE = """
+import os, statistics, sys, time
+from threadpoolctl import threadpool_limits
+from gearbench.analysis import analyze_recording
+os.sched_setaffinity(0, {int(sys.argv[1])})
+with threadpool_limits(1):
+    analyze_recording(sys.argv[2])
+    ts = []
+    for _ in range(5):
+        t = time.process_time()
+        analyze_recording(sys.argv[2])
+        ts.append(time.process_time() - t)
+print(statistics.median(ts))
+"""
+
+
+def core_speeds(path: Path) -> dict[int, float]:
+    """CPU seconds of one analysis on each core, pinned (median of 5); empty off Linux."""
+    import subprocess
+
+    if not hasattr(os, "sched_getaffinity"):
+        return {}
+    out: dict[int, float] = {}
+    for core in sorted(os.sched_getaffinity(0)):
+        r = subprocess.run(
+            [sys.executable, "-c", _CORE_PROBE, str(core), str(path)],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        if r.returncode == 0:
+            out[core] = float(r.stdout.split()[-1])
+    return out
+
+
+def _print_cores(when: str, speeds: dict[int, float]) -> None:
+    if not speeds:
+        return
+    cells = ", ".join(f"core {c} {t * 1e3:.0f} ms" for c, t in speeds.items())
+    ratio = max(speeds.values()) / min(speeds.values())
+    print(f"one analysis pinned to each core, {when}: {cells} (slowest/fastest {ratio:.2f})")
+
+
 def main(quick: bool, n: int | None = None) -> int:
     from gearbench.batch import ExecutorSpec, analyze_batch
 
@@ -281,7 +329,9 @@ def main(quick: bool, n: int | None = None) -> int:
     # First, because this 2-core machine runs ~1.4x slower after a minute of load on both
     # cores (it recovers within ~20 s; docs/batch.md): the phases below would otherwise slow
     # the one measured after them. The same slowing within the warm rounds is measured.
+    _print_cores("before the warm rounds", core_speeds(paths[0]))
     rounds = steady_state(paths)
+    _print_cores("after them", core_speeds(paths[0]))
     warm: dict[int, tuple[float, float, float]] = {}
     for w, runs_w in rounds.items():
         for r, (rate, cpu_rec, load) in enumerate(runs_w):
