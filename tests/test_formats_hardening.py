@@ -243,3 +243,51 @@ def test_a_pipe_is_refused_not_read(tmp_path: Path, capsys: pytest.CaptureFixtur
     os.mkfifo(fifo)  # opening it for reading would block forever
     err = _cli_error(capsys, ["import", str(fifo), "-o", str(tmp_path / "p.mcap")])
     assert err.endswith(f"{fifo} is not a regular file (a device, pipe or socket)")
+
+
+@pytest.mark.parametrize("fmt", ["npy", "npz", "mat", "uff"])
+@pytest.mark.parametrize("keep", [0.003, 0.5, 0.97])
+def test_a_truncated_or_damaged_file_is_a_one_line_error(
+    tmp_path: Path,
+    rng: np.random.Generator,
+    capsys: pytest.CaptureFixture[str],
+    fmt: str,
+    keep: float,
+) -> None:
+    """Cut a file exported by gearbench itself: one line naming the damage, exit 2, no file."""
+    rec = tmp_path / "r.mcap"
+    x = rng.standard_normal((3, 20_000)).astype(np.float32)
+    np.save(tmp_path / "src.npy", x)
+    import_file(tmp_path / "src.npy", rec, fs_hz=8192.0)
+    whole = tmp_path / f"whole.{fmt}"
+    ext = "npz" if fmt == "npy" else fmt
+    assert main(["export", str(rec), "-o", str(tmp_path / f"w.{ext}")]) == 0
+    if fmt == "npy":  # the bare array of the archive, as a .npy of its own
+        with np.load(tmp_path / "w.npz") as z:
+            np.save(whole, z["data"])
+    else:
+        (tmp_path / f"w.{ext}").rename(whole)
+    data = whole.read_bytes()
+    cut = tmp_path / f"cut.{fmt}"
+    cut.write_bytes(data[: int(len(data) * keep)])
+    out = tmp_path / "cut.mcap"
+    err = _cli_error(capsys, ["import", str(cut), "-o", str(out), "--fs", "8192"])
+    assert str(cut) in err or cut.name in err
+    assert any(w in err for w in ("truncated", "not a readable", "damaged")), err
+    assert not out.exists()
+
+
+def test_a_damaged_uff_header_is_a_one_line_error(
+    tmp_path: Path, rng: np.random.Generator, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rec = tmp_path / "r.mcap"
+    np.save(tmp_path / "src.npy", rng.standard_normal((2, 5000)).astype(np.float32))
+    import_file(tmp_path / "src.npy", rec, fs_hz=8192.0)
+    uff = tmp_path / "w.uff"
+    assert main(["export", str(rec), "-o", str(uff)]) == 0
+    data = bytearray(uff.read_bytes())
+    i = data.index(b"58b") + 4  # the byte-order field: a digit made a letter
+    data[i] = ord("x")
+    uff.write_bytes(bytes(data))
+    err = _cli_error(capsys, ["import", str(uff), "-o", str(tmp_path / "o.mcap")])
+    assert "damaged header" in err, err

@@ -10,12 +10,15 @@ lazily, ``[start, stop)`` at a time, so memory stays bounded where the format al
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from acquisition.errors import RecordingFormatError
 
 Reader = Callable[[int, int], NDArray[np.floating]]
 
@@ -105,6 +108,13 @@ class FileArray:
         self.dtype = np.dtype(dtype)
         self.shape = (int(shape[0]), int(shape[1]))
         self._order = order
+        need = self.offset + self.shape[0] * self.shape[1] * self.dtype.itemsize
+        size = os.path.getsize(path)
+        if size < need:  # a truncated file: say so now, not as a short read later
+            raise RecordingFormatError(
+                f"{path} is truncated: its {self.shape[0]} x {self.shape[1]} {self.dtype} array "
+                f"needs {need} bytes, the file has {size}"
+            )
 
     @property
     def ndim(self) -> int:

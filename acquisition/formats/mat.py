@@ -130,8 +130,13 @@ def _scan_v5(path: Path) -> tuple[dict[str, Any], list[str]]:
                     others.append(name)
                     found[name] = None
                 reader.mat_stream.seek(nxt)
-        except (ValueError, TypeError, struct.error, EOFError, OverflowError) as exc:
-            raise RecordingFormatError(f"{path} is not a readable MATLAB file: {exc}") from None
+        except RecordingFormatError:  # said already (a truncated file)
+            raise
+        except (ValueError, TypeError, struct.error, EOFError, OverflowError, OSError) as exc:
+            # scipy reads past the end of a truncated file as OSError("could not read bytes")
+            raise RecordingFormatError(
+                f"{path} is not a readable MATLAB file (damaged or truncated?): {exc}"
+            ) from None
     notices = [
         f"{path.name}: variable {k} appears {n} times; the last one is used"
         for k, n in counts.items()
@@ -142,8 +147,11 @@ def _scan_v5(path: Path) -> tuple[dict[str, Any], list[str]]:
             warnings.simplefilter("ignore")  # duplicate names: already a notice
             try:
                 loaded = loadmat(path, variable_names=others, squeeze_me=False)
-            except (ValueError, TypeError, NotImplementedError) as exc:
-                raise RecordingFormatError(f"{path} is not a readable MATLAB file: {exc}") from None
+            except (ValueError, TypeError, NotImplementedError, OSError) as exc:
+                # scipy reads a truncated variable as OSError("could not read bytes")
+                raise RecordingFormatError(
+                    f"{path} is not a readable MATLAB file (damaged or truncated?): {exc}"
+                ) from None
         for k in others:
             found[k] = _wrap_loaded(k, loaded.get(k))
     return found, notices

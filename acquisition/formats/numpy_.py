@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import struct
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -55,10 +56,18 @@ def read_numpy(path: Path) -> ImportedTable:
     """
     try:
         loaded = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
         if isinstance(exc, FileNotFoundError):
             raise
         raise RecordingFormatError(f"{path} is not a readable NumPy file: {exc}") from None
+    try:
+        return _read_loaded(path, loaded)
+    except (zipfile.BadZipFile, zlib.error, EOFError) as exc:  # a damaged .npz member
+        raise RecordingFormatError(f"{path} is a damaged NumPy archive: {exc}") from None
+
+
+def _read_loaded(path: Path, loaded: Any) -> ImportedTable:
+    """:func:`read_numpy` of what ``np.load`` opened."""
     fs = start = None
     names: tuple[str, ...] | None = None
     units: tuple[str | None, ...] = ()

@@ -56,6 +56,18 @@ def _binary_58(path: Path, start: int) -> dict[str, Any] | None:
     The dataset starts at ``start`` (its ``-1`` line). None for an ASCII dataset (pyuff
     reads it).
     """
+    try:
+        return _parse_binary_58(path, start)
+    except RecordingFormatError:  # said already (a truncated file)
+        raise
+    except (ValueError, IndexError) as exc:  # a damaged header: a number that is not one
+        raise RecordingFormatError(
+            f"{path}: the binary dataset 58 at byte {start} has a damaged header: {exc}"
+        ) from None
+
+
+def _parse_binary_58(path: Path, start: int) -> dict[str, Any] | None:
+    """:func:`_binary_58` without the error translation."""
     with open(path, "rb") as fh:
         fh.seek(start)
         fh.readline()  # "    -1"
