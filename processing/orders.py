@@ -168,13 +168,18 @@ class UniformCubicSpline:
                 f"a uniform cubic spline needs >= 4 samples per channel, got shape {arr.shape}"
             )
         n = y2.shape[1]
-        d = y2[:, 2:] - 2.0 * y2[:, 1:-1] + y2[:, :-2]  # d_i at column i - 1, i = 1..n-2
+        # d_i = (y_{i+1} - 2 y_i) + y_{i-1} at column i - 1, i = 1..n-2, in one array
+        d = 2.0 * y2[:, 1:-1]
+        np.subtract(y2[:, 2:], d, out=d)
+        d += y2[:, :-2]
         m = np.empty_like(y2)
-        m[:, 1 : n - 1] = _solve_141(d)  # M_1 = d_1, M_{n-2} = d_{n-2}, the rows between
+        _solve_141(d, out=m[:, 1 : n - 1])  # M_1 = d_1, M_{n-2} = d_{n-2}, the rows between
+        del d
         m[:, 0] = 2.0 * m[:, 1] - m[:, 2]
         m[:, n - 1] = 2.0 * m[:, n - 2] - m[:, n - 3]
+        m /= 6.0  # M / 6, in place: the spline holds y and one array more
         self.y = y2
-        self.m6 = m / 6.0  # M / 6
+        self.m6 = m
         self.n = n
 
     def __call__(self, u: ArrayLike) -> NDArray[np.float64]:
@@ -200,7 +205,9 @@ class UniformCubicSpline:
 _LAMBDA = math.sqrt(3.0) - 2.0  # root of 1 + 4 l + l^2 with |l| < 1
 
 
-def _solve_141(rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+def _solve_141(
+    rhs: NDArray[np.float64], out: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
     """Solve ``M_{i-1} + 4 M_i + M_{i+1} = 6 rhs_i`` (rows 1..k-2), ``M_0, M_{k-1}`` given.
 
     The end values are ``M_0 = rhs_0`` and ``M_{k-1} = rhs_{k-1}`` (k >= 2).
@@ -214,7 +221,10 @@ def _solve_141(rhs: NDArray[np.float64]) -> NDArray[np.float64]:
     import scipy.ndimage
 
     k = rhs.shape[-1]
-    p = scipy.ndimage.spline_filter1d(rhs, order=3, axis=-1, output=np.float64, mode="mirror")
+    if out is None:
+        out = np.empty(rhs.shape)
+    scipy.ndimage.spline_filter1d(rhs, order=3, axis=-1, output=out, mode="mirror")
+    p = out
     e = _LAMBDA ** (k - 1)
     # alpha + e beta = rhs_0 - P_0 ; e alpha + beta = rhs_{k-1} - P_{k-1}
     r0 = rhs[:, 0] - p[:, 0]

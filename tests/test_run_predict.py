@@ -339,3 +339,12 @@ def test_signal_noise_is_the_seeded_stream_per_channel_in_order() -> None:
     )
     with pytest.raises(ValueError):
         p.signal(FS, 100, noise_rms_m_s2=[0.1, 0.2])
+    # in blocks (several lines blocks, steps not a multiple of them): the same doubles
+    n = 3 * 8192 + 77
+    whole = p.signal(FS, n, noise_rms_m_s2=sd, seed=7, first_sample=123)
+    ref = np.random.default_rng(7).standard_normal((3, n)) * np.c_[sd]
+    parts = list(p.signal_blocks(FS, n, step=10_000, noise_rms_m_s2=sd, seed=7, first_sample=123))
+    assert [b.shape[1] for b in parts] == [16384, 8192 + 77]  # step rounded up to 2 x 8192
+    assert np.array_equal(np.concatenate(parts, axis=1), whole)
+    lines = p.signal(FS, n, first_sample=123)
+    assert np.array_equal(whole, lines + ref)

@@ -120,10 +120,12 @@ def predicted_features(
     from processing.analysis.stream import Analyzer
 
     n = min(int(n_samples), round(MAX_PREDICTED_S * stream.fs_hz))
-    sig = prediction.signal(stream.fs_hz, n, noise_rms_m_s2=noise_rms_m_s2)
-    step = Analyzer.CHUNK  # the analysis' own step: its transients stay those of one chunk
+    # made and analysed a chunk at a time (the analysis' own step): the memory of one chunk
+    blocks = prediction.signal_blocks(
+        stream.fs_hz, n, step=Analyzer.CHUNK, noise_rms_m_s2=noise_rms_m_s2
+    )
     res = analyze_blocks(
-        (sig[:, i : i + step] for i in range(0, n, step)),
+        blocks,
         stream,
         metadata,
         nominal_rpm=metadata.operating_point.speed_rpm,

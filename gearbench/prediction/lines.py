@@ -10,7 +10,7 @@ calibration) reads these objects; none re-derives or re-labels them.
 from __future__ import annotations
 
 import cmath
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,6 +18,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gearbench_core.lines import LineId
+
+#: Samples per block in which the predicted lines are summed (one table of exponentials).
+SIGNAL_BLOCK = 8192
 
 ComplexArray = NDArray[np.complex128]
 FloatArray = NDArray[np.float64]
@@ -183,13 +186,46 @@ class SensorPrediction:
         floor, so that noise-dominated peak-to-peak values are predicted like for like.
         ``first_sample`` starts the signal at that sample index (t = first_sample / fs).
         """
+        out = np.empty((len(self.channels), n_samples))
+        i = 0
+        for block in self.signal_blocks(
+            fs_hz,
+            n_samples,
+            phase_shift_rad=phase_shift_rad,
+            noise_rms_m_s2=noise_rms_m_s2,
+            seed=seed,
+            first_sample=first_sample,
+        ):
+            out[:, i : i + block.shape[1]] = block
+            i += block.shape[1]
+        return out
+
+    def signal_blocks(
+        self,
+        fs_hz: float,
+        n_samples: int,
+        *,
+        step: int = SIGNAL_BLOCK,
+        phase_shift_rad: float = 0.0,
+        noise_rms_m_s2: Sequence[float] | None = None,
+        seed: int = 20261214,
+        first_sample: int = 0,
+    ) -> Iterator[FloatArray]:
+        """:meth:`signal` as consecutive blocks of ``step`` samples (the last one shorter).
+
+        The same doubles as :meth:`signal` (which is made of them), in memory of one block: the
+        lines are summed per block of :data:`SIGNAL_BLOCK` samples from its start (``step``
+        is rounded up to a multiple of it), and channel ``c``'s noise is the seeded stream's
+        values ``c * n_samples`` onwards, as ``standard_normal((channels, n_samples))`` lays
+        them out: one generator per channel, moved there by drawing the rows before it.
+        """
         nyq = 0.5 * fs_hz
-        out = np.zeros((len(self.channels), n_samples))
+        nch = len(self.channels)
         # every line below Nyquist: its frequency, and per channel its complex amplitude
         freqs: list[float] = []
         index: dict[float, int] = {}
         terms: list[tuple[int, int, complex]] = []  # (channel, frequency index, amplitude)
-        for i in range(len(self.channels)):
+        for i in range(nch):
             rows = [
                 (pl.f_hz, pl.amplitude_m_s2, pl.phase_rad + pl.line.harmonic * phase_shift_rad)
                 for pl in self.lines[i]
@@ -202,30 +238,40 @@ class SensorPrediction:
                     if j == len(freqs):
                         freqs.append(f)
                     terms.append((i, j, cmath.rect(a, ph)))
-        if terms:
-            amp = np.zeros((len(self.channels), len(freqs)), dtype=np.complex128)
-            for i, j, z in terms:
-                amp[i, j] += z
-            w = 2.0 * np.pi * np.asarray(freqs) / fs_hz  # rad per sample
-            # exp(i w n) = exp(i w n0) exp(i w k) per block of samples: one complex product
-            # per sample and line (both factors exact to rounding), then one matrix product
-            block = min(n_samples, 8192)
-            table = np.exp(1j * np.outer(w, np.arange(block)))
-            for start in range(0, n_samples, block):
-                n = min(block, n_samples - start)
-                anchor = np.exp(1j * w * (first_sample + start))
-                out[:, start : start + n] = (amp @ (anchor[:, None] * table[:, :n])).real
+        block = min(n_samples, SIGNAL_BLOCK)
+        step = max(1, -(-int(step) // SIGNAL_BLOCK)) * SIGNAL_BLOCK
+        amp = np.zeros((nch, len(freqs)), dtype=np.complex128)
+        for i, j, z in terms:
+            amp[i, j] += z
+        w = 2.0 * np.pi * np.asarray(freqs) / fs_hz  # rad per sample
+        # exp(i w n) = exp(i w n0) exp(i w k) per block of samples: one complex product per
+        # sample and line (both factors exact to rounding), then one matrix product
+        table = np.exp(1j * np.outer(w, np.arange(block))) if terms else None
+        noise: list[tuple[np.random.Generator, float]] = []
         if noise_rms_m_s2 is not None:
-            rng = np.random.default_rng(seed)
-            sd = np.broadcast_to(np.asarray(noise_rms_m_s2, dtype=float).reshape(-1), out.shape[:1])
-            # row by row into one row's buffer: the values of rng.standard_normal(out.shape)
-            # (C order, one stream) without two temporaries of the whole signal
-            row = np.empty(n_samples)
-            for i in range(out.shape[0]):
-                rng.standard_normal(out=row)
-                row *= sd[i]
-                out[i] += row
-        return out
+            sd = np.broadcast_to(np.asarray(noise_rms_m_s2, dtype=float).reshape(-1), (nch,))
+            scratch = np.empty(min(n_samples, SIGNAL_BLOCK))
+            for c in range(nch):
+                rng = np.random.default_rng(seed)
+                for _ in range(c):  # skip the rows before this channel's
+                    for s0 in range(0, n_samples, scratch.size):
+                        rng.standard_normal(out=scratch[: min(scratch.size, n_samples - s0)])
+                noise.append((rng, float(sd[c])))
+        for s0 in range(0, n_samples, step):
+            n_out = min(step, n_samples - s0)
+            out = np.zeros((nch, n_out))
+            if table is not None:
+                for b0 in range(0, n_out, block):
+                    n = min(block, n_out - b0)
+                    anchor = np.exp(1j * w * (first_sample + s0 + b0))
+                    out[:, b0 : b0 + n] = (amp @ (anchor[:, None] * table[:, :n])).real
+            if noise:
+                row = np.empty(n_out)
+                for c, (rng, sd_c) in enumerate(noise):
+                    rng.standard_normal(out=row)
+                    row *= sd_c
+                    out[c] += row
+            yield out
 
 
 def lines_table(

@@ -497,6 +497,11 @@ def write_report(data: ReportData, out_dir: str | Path, *, stem: str = "report")
     out.mkdir(parents=True, exist_ok=True)
     html_path = out / f"{stem}.html"
     html_path.write_text(render_html(data), encoding="utf-8")
+    # the figures' canvases are freed: give them back before the Parquet writer loads (a long
+    # validate's peak RSS is here, docs/endurance.md)
+    from gearbench.job import release_freed_memory
+
+    release_freed_memory()
     json_path = out / f"{stem}.json"
     json_path.write_text(
         json.dumps(results_dict(data), indent=2, allow_nan=False) + "\n", encoding="utf-8"
