@@ -166,10 +166,30 @@ class TimeIntegrator:
             or a.shape[0] != self.n_channels
         ):
             return None
-        from processing.integration_kernel import integrate_pair3_sums
+        from processing.integration_kernel import LANES, integrate_pair3_sums, sums4_kernel
 
+        a = np.ascontiguousarray(a)
         out = np.empty((2, 4, self.n_channels))
-        integrate_pair3_sums(self._sos, np.ascontiguousarray(a), self._zi_v, self._zi_d, skip, out)
+        kernel4 = sums4_kernel()
+        if kernel4 is None:
+            integrate_pair3_sums(self._sos, a, self._zi_v, self._zi_d, skip, out)
+            return out
+        # four channels side by side (the last group padded with copies of its last channel,
+        # whose results are dropped): the same doubles as the channel-by-channel kernel, which
+        # widens each float32 sample to float64 exactly as this copy does
+        a = a.astype(np.float64, copy=False)
+        nch = self.n_channels
+        for c0 in range(0, nch, LANES):
+            lanes = [min(c, nch - 1) for c in range(c0, c0 + LANES)]
+            real = min(LANES, nch - c0)
+            z = np.empty((2, 6, LANES))
+            for q, zi in enumerate((self._zi_v, self._zi_d)):
+                z[q] = zi[:, lanes, :].transpose(0, 2, 1).reshape(6, LANES)
+            o = np.empty((2, 4, LANES))
+            kernel4(self._sos, a[lanes[0]], a[lanes[1]], a[lanes[2]], a[lanes[3]], z, skip, o)
+            out[:, :, c0 : c0 + real] = o[:, :, :real]
+            for q, zi in enumerate((self._zi_v, self._zi_d)):
+                zi[:, c0 : c0 + real, :] = z[q].reshape(3, 2, LANES).transpose(0, 2, 1)[:, :real]
         return out
 
     def settle_samples(self) -> int:

@@ -14,6 +14,8 @@ compiled, or loaded from numba's cache) on the first integration of a process.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
@@ -177,3 +179,189 @@ def integrate_pair3_sums(
         out[1, 0, c], out[1, 1, c], out[1, 2, c], out[1, 3, c] = td + sd, td2 + sd2, lod, hid
         _put_states(zi_v, c, p0, q0, p1, q1, p2, q2)
         _put_states(zi_d, c, r0, t0, r1, t1, r2, t2)
+
+
+@njit(cache=True, nogil=True)
+def _cascade(
+    sos: NDArray[np.float64],
+    x: float,
+    p0: float,
+    q0: float,
+    p1: float,
+    q1: float,
+    p2: float,
+    q2: float,
+) -> tuple[float, float, float, float, float, float, float]:  # pragma: no cover - compiled
+    """The three sections of ``sos`` on one sample: ``(y, six states')``."""
+    y, p0, q0 = _section(sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5], x, p0, q0)
+    y, p1, q1 = _section(sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5], y, p1, q1)
+    y, p2, q2 = _section(sos[2, 0], sos[2, 1], sos[2, 2], sos[2, 4], sos[2, 5], y, p2, q2)
+    return y, p0, q0, p1, q1, p2, q2
+
+
+LANES = 4  # channels integrated side by side by integrate_pair3_sums4
+
+
+@njit(cache=True, nogil=True)
+def integrate_pair3_sums4(
+    sos: NDArray[np.float64],
+    x0: NDArray[np.floating],
+    x1: NDArray[np.floating],
+    x2: NDArray[np.floating],
+    x3: NDArray[np.floating],
+    z: NDArray[np.float64],
+    skip: int,
+    out: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled (numba does not run the Python body)
+    """:func:`integrate_pair3_sums` of four channels side by side (the same doubles).
+
+    ``x0..x3`` are the four channels' samples (1-D, the same length); ``z[q, j, lane]`` their
+    states (``q`` 0 velocity, 1 displacement; ``j = 2 s + i`` for ``zi[s, c, i]``), updated;
+    ``out[q, :, lane]`` as :func:`integrate_pair3_sums`'s ``out[q, :, c]``. The four
+    recursions are independent and written out one beside the other, with the chunked sums
+    in straight loops, so that LLVM's SLP vectorizer packs them into vector registers when
+    the kernel is compiled with it (:func:`sums4_kernel`): about 3x less CPU than the
+    channel-by-channel kernel (4.8 against 15 ms per minute of 4 channels at 8192 Hz), each
+    channel's arithmetic unchanged (no reassociation, no fused multiply-adds), so the results
+    are bit-identical (tests).
+    """
+    n = x0.shape[0]
+    a0, a1, a2, a3, a4, a5 = z[0, 0, 0], z[0, 1, 0], z[0, 2, 0], z[0, 3, 0], z[0, 4, 0], z[0, 5, 0]
+    b0, b1, b2, b3, b4, b5 = z[0, 0, 1], z[0, 1, 1], z[0, 2, 1], z[0, 3, 1], z[0, 4, 1], z[0, 5, 1]
+    c0, c1, c2, c3, c4, c5 = z[0, 0, 2], z[0, 1, 2], z[0, 2, 2], z[0, 3, 2], z[0, 4, 2], z[0, 5, 2]
+    d0, d1, d2, d3, d4, d5 = z[0, 0, 3], z[0, 1, 3], z[0, 2, 3], z[0, 3, 3], z[0, 4, 3], z[0, 5, 3]
+    e0, e1, e2, e3, e4, e5 = z[1, 0, 0], z[1, 1, 0], z[1, 2, 0], z[1, 3, 0], z[1, 4, 0], z[1, 5, 0]
+    f0, f1, f2, f3, f4, f5 = z[1, 0, 1], z[1, 1, 1], z[1, 2, 1], z[1, 3, 1], z[1, 4, 1], z[1, 5, 1]
+    g0, g1, g2, g3, g4, g5 = z[1, 0, 2], z[1, 1, 2], z[1, 2, 2], z[1, 3, 2], z[1, 4, 2], z[1, 5, 2]
+    h0, h1, h2, h3, h4, h5 = z[1, 0, 3], z[1, 1, 3], z[1, 2, 3], z[1, 3, 3], z[1, 4, 3], z[1, 5, 3]
+    # per lane: the chunk's sums (s*), the running totals (t*), min (l*) and max (h*)
+    sva = svb = svc = svd = s2va = s2vb = s2vc = s2vd = 0.0
+    sda = sdb = sdc = sdd = s2da = s2db = s2dc = s2dd = 0.0
+    tva = tvb = tvc = tvd = t2va = t2vb = t2vc = t2vd = 0.0
+    tda = tdb = tdc = tdd = t2da = t2db = t2dc = t2dd = 0.0
+    lva = lvb = lvc = lvd = lda = ldb = ldc = ldd = np.inf
+    hva = hvb = hvc = hvd = hda = hdb = hdc = hdd = -np.inf
+    k = 0
+    while k < n:
+        summing = k >= skip
+        if not summing:
+            stop = min(skip, n)
+        else:
+            stop = min(n, k + CHUNK)
+            if k > skip:  # a new chunk: the last one's sums join the totals
+                tva += sva
+                tvb += svb
+                tvc += svc
+                tvd += svd
+                t2va += s2va
+                t2vb += s2vb
+                t2vc += s2vc
+                t2vd += s2vd
+                tda += sda
+                tdb += sdb
+                tdc += sdc
+                tdd += sdd
+                t2da += s2da
+                t2db += s2db
+                t2dc += s2dc
+                t2dd += s2dd
+                sva = svb = svc = svd = s2va = s2vb = s2vc = s2vd = 0.0
+                sda = sdb = sdc = sdd = s2da = s2db = s2dc = s2dd = 0.0
+        for i in range(k, stop):
+            va, a0, a1, a2, a3, a4, a5 = _cascade(sos, 1.0 * x0[i], a0, a1, a2, a3, a4, a5)
+            vb, b0, b1, b2, b3, b4, b5 = _cascade(sos, 1.0 * x1[i], b0, b1, b2, b3, b4, b5)
+            vc, c0, c1, c2, c3, c4, c5 = _cascade(sos, 1.0 * x2[i], c0, c1, c2, c3, c4, c5)
+            vd, d0, d1, d2, d3, d4, d5 = _cascade(sos, 1.0 * x3[i], d0, d1, d2, d3, d4, d5)
+            da, e0, e1, e2, e3, e4, e5 = _cascade(sos, va, e0, e1, e2, e3, e4, e5)
+            db, f0, f1, f2, f3, f4, f5 = _cascade(sos, vb, f0, f1, f2, f3, f4, f5)
+            dc, g0, g1, g2, g3, g4, g5 = _cascade(sos, vc, g0, g1, g2, g3, g4, g5)
+            dd, h0, h1, h2, h3, h4, h5 = _cascade(sos, vd, h0, h1, h2, h3, h4, h5)
+            if summing:
+                sva += va
+                svb += vb
+                svc += vc
+                svd += vd
+                s2va += va * va
+                s2vb += vb * vb
+                s2vc += vc * vc
+                s2vd += vd * vd
+                sda += da
+                sdb += db
+                sdc += dc
+                sdd += dd
+                s2da += da * da
+                s2db += db * db
+                s2dc += dc * dc
+                s2dd += dd * dd
+                lva, lvb, lvc, lvd = min(lva, va), min(lvb, vb), min(lvc, vc), min(lvd, vd)
+                hva, hvb, hvc, hvd = max(hva, va), max(hvb, vb), max(hvc, vc), max(hvd, vd)
+                lda, ldb, ldc, ldd = min(lda, da), min(ldb, db), min(ldc, dc), min(ldd, dd)
+                hda, hdb, hdc, hdd = max(hda, da), max(hdb, db), max(hdc, dc), max(hdd, dd)
+        k = stop
+    out[0, 0, 0], out[0, 0, 1], out[0, 0, 2], out[0, 0, 3] = (
+        tva + sva,
+        tvb + svb,
+        tvc + svc,
+        tvd + svd,
+    )
+    out[0, 1, 0], out[0, 1, 1] = t2va + s2va, t2vb + s2vb
+    out[0, 1, 2], out[0, 1, 3] = t2vc + s2vc, t2vd + s2vd
+    out[0, 2, 0], out[0, 2, 1], out[0, 2, 2], out[0, 2, 3] = lva, lvb, lvc, lvd
+    out[0, 3, 0], out[0, 3, 1], out[0, 3, 2], out[0, 3, 3] = hva, hvb, hvc, hvd
+    out[1, 0, 0], out[1, 0, 1], out[1, 0, 2], out[1, 0, 3] = (
+        tda + sda,
+        tdb + sdb,
+        tdc + sdc,
+        tdd + sdd,
+    )
+    out[1, 1, 0], out[1, 1, 1] = t2da + s2da, t2db + s2db
+    out[1, 1, 2], out[1, 1, 3] = t2dc + s2dc, t2dd + s2dd
+    out[1, 2, 0], out[1, 2, 1], out[1, 2, 2], out[1, 2, 3] = lda, ldb, ldc, ldd
+    out[1, 3, 0], out[1, 3, 1], out[1, 3, 2], out[1, 3, 3] = hda, hdb, hdc, hdd
+    z[0, 0, 0], z[0, 1, 0], z[0, 2, 0], z[0, 3, 0], z[0, 4, 0], z[0, 5, 0] = a0, a1, a2, a3, a4, a5
+    z[0, 0, 1], z[0, 1, 1], z[0, 2, 1], z[0, 3, 1], z[0, 4, 1], z[0, 5, 1] = b0, b1, b2, b3, b4, b5
+    z[0, 0, 2], z[0, 1, 2], z[0, 2, 2], z[0, 3, 2], z[0, 4, 2], z[0, 5, 2] = c0, c1, c2, c3, c4, c5
+    z[0, 0, 3], z[0, 1, 3], z[0, 2, 3], z[0, 3, 3], z[0, 4, 3], z[0, 5, 3] = d0, d1, d2, d3, d4, d5
+    z[1, 0, 0], z[1, 1, 0], z[1, 2, 0], z[1, 3, 0], z[1, 4, 0], z[1, 5, 0] = e0, e1, e2, e3, e4, e5
+    z[1, 0, 1], z[1, 1, 1], z[1, 2, 1], z[1, 3, 1], z[1, 4, 1], z[1, 5, 1] = f0, f1, f2, f3, f4, f5
+    z[1, 0, 2], z[1, 1, 2], z[1, 2, 2], z[1, 3, 2], z[1, 4, 2], z[1, 5, 2] = g0, g1, g2, g3, g4, g5
+    z[1, 0, 3], z[1, 1, 3], z[1, 2, 3], z[1, 3, 3], z[1, 4, 3], z[1, 5, 3] = h0, h1, h2, h3, h4, h5
+
+
+def sums4_kernel() -> Callable[..., None] | None:
+    """:func:`integrate_pair3_sums4` for float64 samples, compiled with SLP vectorization.
+
+    numba compiles without LLVM's SLP vectorizer by default (numba#8705: a miscompilation it
+    once caused); it is switched on for this kernel only, under numba's compiler lock, while
+    its one signature is compiled (or loaded from numba's cache, where it then stays; 1.8 s
+    the first time). One signature: float32 samples are widened first (exactly), which costs
+    less than a second compilation on a first run. The kernel is held bit for bit to
+    :func:`integrate_pair3_sums` and to ``sosfilt`` by the tests. None where numba has no
+    such switch (then the channel-by-channel kernel serves).
+    """
+    if _SUMS4:
+        return _SUMS4[0]
+    from numba import types
+    from numba.core import config
+    from numba.core.compiler_lock import global_compiler_lock
+
+    with global_compiler_lock:
+        if _SUMS4:
+            return _SUMS4[0]
+        if not hasattr(config, "SLP_VECTORIZE"):
+            _SUMS4.append(None)
+            return None
+        row = types.Array(types.float64, 1, "C")
+        a3 = types.Array(types.float64, 3, "C")
+        sig = (types.Array(types.float64, 2, "C"), row, row, row, row, a3, types.int64, a3)
+        old = config.SLP_VECTORIZE
+        config.SLP_VECTORIZE = 1
+        try:
+            integrate_pair3_sums4.compile(sig)
+        finally:
+            config.SLP_VECTORIZE = old
+        _SUMS4.append(integrate_pair3_sums4)
+    return integrate_pair3_sums4
+
+
+_SUMS4: list[Callable[..., None] | None] = []  # the compiled kernel, once looked for

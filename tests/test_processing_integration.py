@@ -166,3 +166,26 @@ def test_integration_power_sums_equal_the_stored_waveforms(
     assert np.array_equal(fused._zi_v, stored._zi_v) and np.array_equal(fused._zi_d, stored._zi_d)
     # other cascades (order 2: two sections) have no fused kernel: the caller stores them
     assert TimeIntegrator(3, FS, highpass_hz=2.0, order=2).process_sums(x, 0) is None
+
+
+@pytest.mark.parametrize("nch", [1, 4, 5, 8])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_four_lane_kernel_gives_the_channel_by_channel_doubles(
+    rng: np.random.Generator, nch: int, dtype: type
+) -> None:
+    """Issue 18: the SLP-vectorized kernel (four channels side by side, padded groups) gives
+    the sums and states of the channel-by-channel kernel bit for bit, block after block."""
+    from processing.integration_kernel import integrate_pair3_sums, sums4_kernel
+
+    assert sums4_kernel() is not None  # this numba has the switch: the fast path is tested
+    x = (5.0 * rng.standard_normal((nch, 9_000)) + 1.0).astype(dtype)
+    ti = TimeIntegrator(nch, FS, highpass_hz=3.0)
+    zv, zd = ti._zi_v.copy(), ti._zi_d.copy()
+    # a skip inside the block, none, one past the block (nothing summed), chunk edges
+    for part, skip in ((x[:, :2_500], 700), (x[:, 2_500:8_000], 0), (x[:, 8_000:], 5_000)):
+        got = ti.process_sums(part, skip)
+        ref = np.empty((2, 4, nch))
+        integrate_pair3_sums(ti._sos, np.ascontiguousarray(part), zv, zd, skip, ref)
+        assert got is not None and np.array_equal(got, ref)
+        assert np.array_equal(ti._zi_v, zv) and np.array_equal(ti._zi_d, zd)
+    assert np.isinf(got[:, 2]).all() and (got[:, 0] == 0).all()  # the skipped last block
