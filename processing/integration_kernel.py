@@ -8,8 +8,12 @@ independent recursions interleaved: 2.3x less CPU than the two ``sosfilt`` calls
 (22 against 51 ms per minute of 4 channels at 8192 Hz). ``integrate_pair3`` is the same for
 the analysis' cascade of three sections (trapezoid + order-4 high-pass), with the six filter
 states of each stage held in registers: 1.5x less again (18 against 28 ms on the same
-machine, `tests/test_processing_integration.py` holds both to ``sosfilt``). Imported (and
-compiled, or loaded from numba's cache) on the first integration of a process.
+machine, `tests/test_processing_integration.py` holds both to ``sosfilt``).
+``integrate_pair3_sums`` keeps only the power sums the analysis reads, and
+``integrate_pair3_sums4`` does that for four channels side by side, compiled with LLVM's SLP
+vectorizer so that the four recursions share vector registers: 3x less CPU again (5.4 against
+15-19 ms per minute of 4 channels, the float32 samples widened first), the same doubles.
+Imported (and compiled, or loaded from numba's cache) on the first integration of a process.
 """
 
 from __future__ import annotations
