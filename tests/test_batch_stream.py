@@ -123,3 +123,60 @@ def test_a_cluster_batch_streams_an_in_process_one_hashes_first(
     spec = ExecutorSpec(kind=kind, workers=1 if kind == "dask" else None)  # type: ignore[arg-type]
     assert analyze_batch(paths, tmp_path / "ds", executor=spec) == "summary"
     assert calls[0] == ("stream" if streamed else "plan") and calls[-1] == f"ran {len(paths)}"
+
+
+EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "recordings").glob("example_*.mcap"))
+
+
+def test_a_fresh_dataset_leaves_the_hashing_to_the_workers(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On a cluster, into a dataset without runs, a recording whose metadata names a run id
+    nobody else claims goes out unhashed (its task hashes it); a copy makes its id claimed
+    twice, so both copies are hashed here, as is everything once the dataset has runs."""
+    import shutil
+
+    recs = [shutil.copy(p, tmp_path / p.name) for p in EXAMPLES]
+    copy = shutil.copy(EXAMPLES[0], tmp_path / "again.mcap")
+    paths = [Path(p) for p in (*recs, copy)]
+    hashed: list[Path] = []
+    real_hash = batch_analyze.content_hash
+
+    def counting(p: Path) -> str:
+        hashed.append(Path(p))
+        return real_hash(p)
+
+    monkeypatch.setattr(batch_analyze, "content_hash", counting)
+    jobs = list(stream_jobs(paths, AnalyzeOptions(), tmp_path / "ds", defer_keys=True))
+    assert [j.key is None for j in jobs] == [False, True, True, False]
+    assert sorted(hashed) == sorted([paths[0], paths[3]])
+    # the deferred ones keep their recorded run id, unchanged by any key
+    assert [j.args[3] for j in jobs[1:3]] == [
+        "synthetic-healthy-constant-seed0",
+        "synthetic-tooth_crack-constant-seed0",
+    ]
+    assert jobs[0].key == jobs[3].key == _blake(paths[0])
+    # a dataset with runs: every key is known before its job (skips are decided up front)
+    monkeypatch.setattr(batch_analyze, "done_keys", lambda ds: {"0" * 32})
+    again = list(stream_jobs(paths, AnalyzeOptions(), tmp_path / "ds", defer_keys=True))
+    assert all(isinstance(j, Job) and j.key is not None for j in again)
+    # without defer_keys (in-process and plan_jobs) nothing changes
+    assert all(j.key is not None for j in stream_jobs(paths, AnalyzeOptions()))  # type: ignore[union-attr]
+
+
+def test_a_task_keyed_job_is_written_under_its_returned_key_and_a_repeat_is_skipped(
+    tmp_path: Path,
+) -> None:
+    jobs = [Job(item=f"r{i}", key=None, args=(i,)) for i in range(4)]
+    summary = run_batch("analyze", jobs, _keyed_task, tmp_path / "ds")
+    # r1 and r2 report the same content: the second result is a skip; r3 has no key
+    assert summary.done == ("r0", "r1") and summary.skipped == ("r2",)
+    [failure] = summary.failed
+    assert failure.item == "r3" and "no content key" in failure.error
+    files = sorted(p.name for p in (tmp_path / "ds").rglob("*.parquet"))
+    assert files == [f"part-{'a' * 32}.parquet", f"part-{'b' * 32}.parquet"]
+
+
+def _keyed_task(i: int) -> RunRows:
+    key = {0: "a" * 32, 1: "b" * 32, 2: "b" * 32, 3: None}[i]
+    return RunRows(source="measured", fault="none", rows=None, parquet=b"PAR1", n_rows=1, key=key)

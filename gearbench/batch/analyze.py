@@ -28,6 +28,7 @@ from gearbench.batch.dataset import (
     bench_unit_arrays,
     bench_units,
     check_manifest,
+    done_keys,
     encode_run,
     encode_run_columns,
     run_id_claims,
@@ -158,14 +159,18 @@ def recorded_run_id(path: str | Path) -> str:
 
     The file stem when unset or unreadable (the analysis then reports the damage).
     """
+    return _metadata_run_id(path) or Path(path).stem
+
+
+def _metadata_run_id(path: str | Path) -> str:
+    """The run id the recording's metadata holds; "" when unset or unreadable."""
     from acquisition.replay import ReplaySource
 
     try:
         with ReplaySource(path) as src:
-            rid = src.metadata.run_id
+            return str(src.metadata.run_id or "")
     except Exception:  # a damaged file fails in its task, with the reader's message
-        rid = ""
-    return rid or Path(path).stem
+        return ""
 
 
 HASH_THREADS = 4
@@ -192,7 +197,11 @@ def plan_jobs(
 
 
 def stream_jobs(
-    recordings: Sequence[Path], options: AnalyzeOptions, dataset: str | Path | None = None
+    recordings: Sequence[Path],
+    options: AnalyzeOptions,
+    dataset: str | Path | None = None,
+    *,
+    defer_keys: bool = False,
 ) -> Generator[Job | Failure, None, None]:
     """The recordings' jobs in order, each as soon as its content key is known.
 
@@ -204,11 +213,24 @@ def stream_jobs(
     id others claim are hashed first, since their ids depend on the keys
     (:func:`~gearbench.batch.dataset.unique_run_id`). The jobs are those of
     :func:`plan_jobs`, in the same order; a file that cannot be read is a :class:`Failure`.
+
+    With ``defer_keys`` and a dataset that holds no run yet, the client hashes nothing it
+    need not: a recording whose metadata names a run id nobody else in the batch claims is
+    a content of its own (the id is part of the content), so nothing can be skipped for it
+    and its job goes out with ``key`` None, for its task to hash on the worker
+    (:func:`analyze_task`). Hashing is then spread over the workers instead of being the
+    client's serial work (~10 ms a one-minute recording: what capped two workers' scaling on
+    two cores, and a fleet's at ~30 workers; docs/batch.md). The rest (ids claimed twice,
+    recordings without an id, any batch into a dataset with runs) is hashed here as before.
     """
     claims, used = run_id_claims(dataset) if dataset is not None else ({}, set())
-    bases = [recorded_run_id(p) for p in recordings]
+    named = [_metadata_run_id(p) for p in recordings]
+    bases = [n or Path(p).stem for n, p in zip(named, recordings, strict=True)]
     count = Counter(bases)
     shared = [i for i, b in enumerate(bases) if count[b] > 1 or b in claims or b in used]
+    deferred: set[int] = set()
+    if defer_keys and (dataset is None or not done_keys(dataset)):
+        deferred = {i for i, n in enumerate(named) if n and count[n] == 1} - set(shared)
     pool = cf.ThreadPoolExecutor(max_workers=HASH_THREADS)
     try:
         # hashing reads every byte: BLAKE2b and file reads release the GIL, so a few threads
@@ -219,9 +241,12 @@ def stream_jobs(
         for i, k in keys.items():
             if not isinstance(k, OSError):
                 claims.setdefault(bases[i], set()).add(k)
-        rest = [i for i in range(len(recordings)) if i not in keys]
+        rest = [i for i in range(len(recordings)) if i not in keys and i not in deferred]
         later = pool.map(_hash_or_error, [recordings[i] for i in rest])  # all submitted now
         for i, p in enumerate(recordings):
+            if i in deferred:  # its own run id: hashed by its task
+                yield Job(item=str(p), key=None, args=(str(p), None, options, bases[i], bases[i]))
+                continue
             key = keys[i] if i in keys else next(later)
             if isinstance(key, OSError):
                 yield Failure(str(p), describe_error(key))
@@ -243,7 +268,7 @@ def _hash_or_error(path: Path) -> str | OSError:
 
 def analyze_task(
     path: str,
-    key: str,
+    key: str | None,
     options: AnalyzeOptions,
     run_id: str | None = None,
     recorded_id: str | None = None,
@@ -254,8 +279,9 @@ def analyze_task(
     ----------
     path : str
         The recording.
-    key : str
-        Its content key.
+    key : str or None
+        Its content key; None: hashed here first (:func:`stream_jobs` with ``defer_keys``),
+        and returned as the result's ``key``.
     options : AnalyzeOptions
         Analysis options of the batch.
     run_id, recorded_id : str, optional
@@ -270,6 +296,8 @@ def analyze_task(
     from acquisition.replay import ReplaySource
     from gearbench.analysis import analyze_source
 
+    if key is None:  # the batch's client left the hashing to the worker (a fresh dataset)
+        key = content_hash(path)
     # one open for the run's description and the analysis (gearbench.analysis.analyze_recording
     # is this same call on its own ReplaySource)
     with ReplaySource(path) as src:
@@ -327,6 +355,7 @@ def analyze_task(
         warnings=tuple(result.warnings),
         parquet=data,
         n_rows=n,
+        key=key,
     )
 
 
@@ -443,8 +472,8 @@ def analyze_batch(
         # the GIL and the cores (measured: 0.8x the throughput of hashing everything first)
         planned, failures = plan_jobs(recordings, options, dataset)
         jobs = [*failures, *planned]
-    else:
-        jobs = stream_jobs(recordings, options, dataset)
+    else:  # on a cluster the workers hash what the client need not (a fresh dataset)
+        jobs = stream_jobs(recordings, options, dataset, defer_keys=True)
     try:
         return run_batch(
             "analyze",

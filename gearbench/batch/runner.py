@@ -31,14 +31,16 @@ class Job:
     ----------
     item : str
         What the user knows it by (the recording path, ``grid.toml#17``).
-    key : str
-        Content key; a job whose key is in the dataset is skipped.
+    key : str or None
+        Content key; a job whose key is in the dataset is skipped. None: the task computes
+        it (on the worker, :attr:`RunRows.key`), and a run whose key turns out to be done
+        already in this batch is counted as skipped when its result comes.
     args : tuple
         Arguments of the task function (paths and small parameter values only).
     """
 
     item: str
-    key: str
+    key: str | None
     args: tuple[Any, ...]
 
 
@@ -58,6 +60,7 @@ class RunRows:
     warnings: tuple[str, ...] = ()
     parquet: bytes | None = None
     n_rows: int = 0
+    key: str | None = None  # the content key the task computed (a job without one)
 
     @property
     def row_count(self) -> int:
@@ -278,11 +281,12 @@ def run_batch(
             if isinstance(job, Failure):
                 failed.append(job)
                 on_skip()
-            elif job.key in have or job.key in seen:
+            elif job.key is not None and (job.key in have or job.key in seen):
                 skipped.append(job.item)
                 on_skip()
             else:
-                seen.add(job.key)
+                if job.key is not None:
+                    seen.add(job.key)
                 yield job
 
     todo: Iterator[Job] = intake()
@@ -299,13 +303,22 @@ def run_batch(
         if isinstance(out, TaskFailed):
             failed.append(Failure(job.item, out.error))
             return
+        key = job.key if job.key is not None else out.key
+        if key is None:
+            failed.append(Failure(job.item, "RuntimeError: the task returned no content key"))
+            return
+        if job.key is None:  # keyed by its task: a content seen before is a skip, found now
+            if key in have or key in seen:
+                skipped.append(job.item)
+                return
+            seen.add(key)
         if manifest is not None and not done:
             check_manifest(dataset, kind, manifest)
         if out.parquet is not None:
-            write_run_file(dataset, out.parquet, key=job.key, source=out.source, fault=out.fault)
+            write_run_file(dataset, out.parquet, key=key, source=out.source, fault=out.fault)
         elif out.rows is not None:
             write_run(
-                dataset, out.rows, key=job.key, source=out.source, fault=out.fault,
+                dataset, out.rows, key=key, source=out.source, fault=out.fault,
                 extra=extra_schema,
             )  # fmt: skip
         rows += out.row_count
