@@ -505,11 +505,15 @@ def main(quick: bool, n: int | None = None) -> int:
         f"{hour_hash:.2f} s ({st['long_hash_mb_s']:.0f} MiB/s)"
     )
     for workers in (2, 8, 32, 128):
-        wall = max(FLEET_N * hour_cpu / workers, FLEET_N * hour_hash / 4)  # 4 hashing threads
+        # a fresh dataset: the workers hash (stream_jobs defer_keys); a dataset with runs:
+        # the client hashes on 4 threads while the workers analyse
+        fresh = FLEET_N * (hour_cpu + hour_hash) / workers
+        rerun = max(FLEET_N * hour_cpu / workers, FLEET_N * hour_hash / 4)
         print(
-            f"  {FLEET_N} hour-long recordings on {workers:3d} workers: {wall / 3600:7.2f} h "
-            f"({FLEET_N * hour_cpu / 3600:.1f} CPU-hours; client hashing "
-            f"{FLEET_N * hour_hash / 4 / 3600:.2f} h with 4 threads)"
+            f"  {FLEET_N} hour-long recordings on {workers:3d} workers: {fresh / 3600:7.2f} h "
+            f"into a fresh dataset ({FLEET_N * (hour_cpu + hour_hash) / 3600:.1f} CPU-hours, "
+            f"hashing on the workers); {rerun / 3600:.2f} h into one with runs (client "
+            f"hashing {FLEET_N * hour_hash / 4 / 3600:.2f} h with 4 threads)"
         )
     return 0 if ok else 1
 
