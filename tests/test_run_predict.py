@@ -348,3 +348,4 @@ def test_signal_noise_is_the_seeded_stream_per_channel_in_order() -> None:
     assert np.array_equal(np.concatenate(parts, axis=1), whole)
     lines = p.signal(FS, n, first_sample=123)
     assert np.array_equal(whole, lines + ref)
+    assert p.signal(FS, 0, noise_rms_m_s2=sd).shape == (3, 0)  # nothing to draw

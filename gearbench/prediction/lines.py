@@ -219,6 +219,8 @@ class SensorPrediction:
         values ``c * n_samples`` onwards, as ``standard_normal((channels, n_samples))`` lays
         them out: one generator per channel, moved there by drawing the rows before it.
         """
+        if n_samples <= 0:
+            return
         nyq = 0.5 * fs_hz
         nch = len(self.channels)
         # every line below Nyquist: its frequency, and per channel its complex amplitude
