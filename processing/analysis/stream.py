@@ -225,7 +225,11 @@ class Analyzer:
             track_band_hz=band if band[0] < band[1] else None,
         )
         self.acc_m = MomentAccumulator(self.nch)
-        half = (self.nch + 1) // 2
+        self._pool = _integration_pool()
+        # two halves for the two integration threads; inline, all channels in one group: the
+        # integration kernel runs four channels side by side (two halves of 4 channels would
+        # leave half its lanes idle). Each channel's numbers are the same either way.
+        half = (self.nch + 1) // 2 if self._pool is not None else self.nch
         self._groups = [
             _Group(sl, fs, s)
             for sl in (slice(0, half), slice(half, self.nch))
@@ -261,7 +265,6 @@ class Analyzer:
             if f_nom + half_hz < s.alias_free_fraction * fs:
                 self._baseband_band = (f_nom, half_hz)
         self._finished = False
-        self._pool = _integration_pool()
 
     # -- life cycle -------------------------------------------------------------------------
     def close(self) -> None:
