@@ -352,8 +352,8 @@ def sums4_kernel() -> Callable[..., None] | None:
     with global_compiler_lock:
         if _SUMS4:
             return _SUMS4[0]
-        if not hasattr(config, "SLP_VECTORIZE"):
-            _SUMS4.append(None)
+        if not hasattr(config, "SLP_VECTORIZE") or not hasattr(integrate_pair3_sums4, "compile"):
+            _SUMS4.append(None)  # an older numba, or NUMBA_DISABLE_JIT (plain Python)
             return None
         row = types.Array(types.float64, 1, "C")
         a3 = types.Array(types.float64, 3, "C")
