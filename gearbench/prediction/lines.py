@@ -217,7 +217,8 @@ class SensorPrediction:
         lines are summed per block of :data:`SIGNAL_BLOCK` samples from its start (``step``
         is rounded up to a multiple of it), and channel ``c``'s noise is the seeded stream's
         values ``c * n_samples`` onwards, as ``standard_normal((channels, n_samples))`` lays
-        them out: one generator per channel, moved there by drawing the rows before it.
+        them out: one generator per channel, started from the state a single walk over the
+        stream had at that row's start.
         """
         if n_samples <= 0:
             return
@@ -253,12 +254,14 @@ class SensorPrediction:
         if noise_rms_m_s2 is not None:
             sd = np.broadcast_to(np.asarray(noise_rms_m_s2, dtype=float).reshape(-1), (nch,))
             scratch = np.empty(min(n_samples, SIGNAL_BLOCK))
+            walk = np.random.default_rng(seed)  # one pass over the stream: each row's start
             for c in range(nch):
-                rng = np.random.default_rng(seed)
-                for _ in range(c):  # skip the rows before this channel's
-                    for s0 in range(0, n_samples, scratch.size):
-                        rng.standard_normal(out=scratch[: min(scratch.size, n_samples - s0)])
+                rng = np.random.Generator(type(walk.bit_generator)())
+                rng.bit_generator.state = walk.bit_generator.state
                 noise.append((rng, float(sd[c])))
+                if c < nch - 1:  # walk past this row to the next one's start
+                    for s0 in range(0, n_samples, scratch.size):
+                        walk.standard_normal(out=scratch[: min(scratch.size, n_samples - s0)])
         for s0 in range(0, n_samples, step):
             n_out = min(step, n_samples - s0)
             out = np.zeros((nch, n_out))
