@@ -5,7 +5,8 @@ of peak amplitude ``A`` at ``f0`` gives, in bin ``k``, the mean power
 ``P_k = A^2 K(k - f0/df)^2 + N`` with ``K`` the window's exact kernel
 (:func:`processing.spectra.window_kernel`) and ``N`` the local noise power per bin. For a given
 ``f0`` the least-squares ``A^2 = sum (P_k - N) K_k^2 / sum K_k^4`` over the main-lobe bins;
-:func:`fit_line` minimises the residual over ``f0`` (``scipy.optimize.minimize_scalar``), which
+:func:`fit_line` minimises the residual over ``f0`` (scipy's bounded Brent search, compiled in
+:mod:`processing.line_fit_kernel`), which
 locates a flat-top line to better than 0.01 bin and corrects the scalloping of any window.
 
 Noise floor: the median of ``P`` over bins near the line that lie outside every expected line's
@@ -23,7 +24,8 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +39,7 @@ from processing.spectra import (
     MAIN_LOBE_HALF_WIDTH_BINS,
     WindowName,
     _check_signal,
+    _check_window,
     get_window,
     window_kernel,
 )
@@ -55,8 +58,12 @@ class LineFit:
     residual: float  # relative rms misfit of the kernel model over the fitted bins
 
 
+#: Bins either side of the centre's nearest bin that a line fit uses, per window.
+_FIT_HALF = {"boxcar": 1, "hann": 1, "flattop": 2}
+
+
 def _fit_bins(window: str, centre_bin: float) -> NDArray[np.int64]:
-    half = {"boxcar": 1, "hann": 1, "flattop": 2}[window]
+    half = _FIT_HALF[window]
     k0 = round(centre_bin)
     return np.arange(k0 - half, k0 + half + 1)
 
@@ -105,32 +112,19 @@ def fit_line(
     """
     n_bins = power.shape[-1]
     centre = f_guess / df
-    seen: dict[float, tuple[float, float, NDArray[np.int64]]] = {}
-
-    def evaluate(c: float) -> tuple[float, float, NDArray[np.int64]]:
-        # memoised: the optimum's fit below is one the search has evaluated already
-        key = float(c)
-        hit = seen.get(key)
-        if hit is not None:
-            return hit
-        bins = _fit_bins(window, c)
-        bins = bins[(bins >= 0) & (bins < n_bins)]
-        kern = window_kernel(window, nperseg, bins - c)
-        a2, res = _ls_amplitude2(power[bins], kern, noise_power)
-        seen[key] = (a2, res, bins)
-        return a2, res, bins
-
     if fit_frequency:
+        search = _centre_search(power, window, nperseg, noise_power)
         lo, hi = centre - search_bins, centre + search_bins
         for _ in range(4):  # re-centre while the optimum sits on a bound (guess off by > 1 bin)
-            opt = scipy.optimize.minimize_scalar(
-                lambda c: evaluate(c)[1], bounds=(lo, hi), method="bounded", options={"xatol": 1e-5}
-            )
-            centre = float(opt.x)
+            centre = search(lo, hi)
             if min(centre - lo, hi - centre) > 1e-3:
                 break
             lo, hi = centre - search_bins, centre + search_bins
-    a2, res, bins = evaluate(centre)
+    bins = _fit_bins(window, centre)
+    bins = bins[(bins >= 0) & (bins < n_bins)]
+    a2, res = _ls_amplitude2(
+        power[bins], window_kernel(window, nperseg, bins - centre), noise_power
+    )
     scale = float(np.sqrt(np.mean(power[bins] ** 2))) if bins.size else 1.0
     snr = 10 * math.log10(a2 / noise_power) if noise_power > 0 and a2 > 0 else math.inf
     if a2 <= 0:
@@ -142,6 +136,56 @@ def fit_line(
         snr_db=snr,
         residual=math.sqrt(res / max(len(bins), 1)) / scale if scale > 0 else 0.0,
     )
+
+
+#: The frequency search's tolerance (bins): scipy's ``xatol`` of the bounded Brent search.
+CENTRE_XATOL = 1e-5
+
+
+def _centre_search(
+    power: NDArray[np.float64], window: WindowName, nperseg: int, noise_power: float
+) -> Callable[[float, float], float]:
+    """``(lo, hi) -> centre`` (bins) minimising the kernel misfit in that interval.
+
+    The compiled bounded Brent search of :mod:`processing.line_fit_kernel`, or scipy's (the
+    reference) when the power is not a float64 vector or ``GEARBENCH_LINE_FIT=scipy``.
+    """
+    from processing.line_fit_kernel import bounded_centre
+
+    p = np.ascontiguousarray(power)
+    if p.dtype != np.float64 or p.ndim != 1 or os.environ.get("GEARBENCH_LINE_FIT") == "scipy":
+        return functools.partial(_scipy_centre, power, window, nperseg, noise_power)
+    coeffs = np.asarray(_check_window(window), dtype=np.float64)
+    half = _FIT_HALF[window]
+    n = int(nperseg)
+    noise = float(noise_power)
+    scratch = np.empty((2, 2 * half + 1))
+    return lambda lo, hi: float(
+        bounded_centre(p, coeffs, n, half, noise, lo, hi, CENTRE_XATOL, scratch)
+    )
+
+
+def _scipy_centre(
+    power: NDArray[np.float64],
+    window: WindowName,
+    nperseg: int,
+    noise_power: float,
+    lo: float,
+    hi: float,
+) -> float:
+    """The reference search: ``scipy.optimize.minimize_scalar`` on the numpy misfit."""
+    n_bins = power.shape[-1]
+
+    def misfit(c: float) -> float:
+        bins = _fit_bins(window, c)
+        bins = bins[(bins >= 0) & (bins < n_bins)]
+        kern = window_kernel(window, nperseg, bins - c)
+        return _ls_amplitude2(power[bins], kern, noise_power)[1]
+
+    opt = scipy.optimize.minimize_scalar(
+        misfit, bounds=(lo, hi), method="bounded", options={"xatol": CENTRE_XATOL}
+    )
+    return float(opt.x)
 
 
 def fit_lines_fixed(

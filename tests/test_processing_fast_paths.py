@@ -1,7 +1,8 @@
 """The fast paths of the analysis against the direct computations they replace.
 
 Each comparison is with an independent implementation (scipy's ``CubicSpline``, a full-length
-DTFT sum, ``np.unwrap``, the one-line ``fit_line``), at tolerances set by double-precision
+DTFT sum, ``np.unwrap``, the one-line ``fit_line``, scipy's
+bounded search), at tolerances set by double-precision
 rounding of the quantities involved (stated per test).
 """
 
@@ -12,7 +13,14 @@ import pytest
 import scipy.interpolate
 
 from processing.condition import tsa_of_revolutions
-from processing.mesh import _ZoomedDTFT, fit_line, fit_lines_fixed, refine_tone
+from processing.mesh import (
+    _centre_search,
+    _scipy_centre,
+    _ZoomedDTFT,
+    fit_line,
+    fit_lines_fixed,
+    refine_tone,
+)
 from processing.order_tracking import phase_deviation_cycles
 from processing.orders import (
     UniformCubicSpline,
@@ -22,7 +30,7 @@ from processing.orders import (
     shaft_angle,
     tsa_constant_rate,
 )
-from processing.spectra import amplitude_spectrum, get_window
+from processing.spectra import WindowName, amplitude_spectrum, get_window, window_kernel
 from processing.speed_profile import _unit_phasors, _unwrap
 
 FS = 8192.0
@@ -165,3 +173,47 @@ def test_keep_freed_memory_can_be_switched_off(monkeypatch: pytest.MonkeyPatch) 
     assert keep_freed_memory.__wrapped__() is False
     monkeypatch.delenv("GEARBENCH_KEEP_FREED_MEMORY")
     assert isinstance(keep_freed_memory.__wrapped__(), bool)  # True on glibc, False elsewhere
+
+
+@pytest.mark.parametrize("window", ["flattop", "hann", "boxcar"])
+def test_compiled_line_search_finds_scipys_centre(
+    window: WindowName, rng: np.random.Generator
+) -> None:
+    """The compiled bounded Brent search against ``scipy.optimize.minimize_scalar``.
+
+    Both run the same steps on the same misfit; the kernel's sines and exponentials may round
+    differently in the last bit (C library against numpy's loops), so the centres may differ
+    by rounding where two misfits tie: 1e-9 bin is 4 orders under the search's own tolerance
+    (``CENTRE_XATOL``, 1e-5 bin), and far above the ~1e-13 bin seen.
+    """
+    for _ in range(40):
+        n = int(rng.choice([1000, 4096, 32768]))
+        n_bins = n // 2 + 1
+        power = rng.exponential(1e-6, n_bins)
+        f0 = rng.uniform(2.0, n_bins - 3.0)  # lines near both ends: bins leave the spectrum
+        near = np.arange(max(0, int(f0) - 12), min(n_bins, int(f0) + 13))
+        power[near] += rng.uniform(1e-4, 1.0) * window_kernel(window, n, near - f0) ** 2
+        guess = f0 + rng.uniform(-0.3, 0.3)  # within the 3-bin fit of a Hann or a boxcar
+        lo, hi = guess - 1.5, guess + 1.5
+        got = _centre_search(power, window, n, 1e-6)(lo, hi)
+        ref = _scipy_centre(power, window, n, 1e-6, lo, hi)
+        assert abs(got - ref) < 1e-9
+        if window != "boxcar":  # |sinc| over 3 bins has a mirror minimum: no truth test
+            assert abs(got - f0) < 0.05  # it is the line (noise 1e-6 against >= 1e-4)
+
+
+def test_fit_line_is_the_same_with_either_search(
+    monkeypatch: pytest.MonkeyPatch, rng: np.random.Generator
+) -> None:
+    n = 8192
+    t = np.arange(6 * n) / FS
+    x = np.cos(2 * np.pi * 733.37 * t) + 0.01 * rng.standard_normal(t.size)
+    spec = amplitude_spectrum(x, FS, nperseg=n)
+    args = (spec.power, spec.resolution_hz, n, "flattop", 733.0)
+    fast = fit_line(*args, noise_power=1e-6, search_bins=1.5)
+    monkeypatch.setenv("GEARBENCH_LINE_FIT", "scipy")
+    ref = fit_line(*args, noise_power=1e-6, search_bins=1.5)
+    # the centres agree to rounding (previous test); the fit at the centre is the same numpy
+    assert fast.frequency_hz == pytest.approx(ref.frequency_hz, rel=1e-12)
+    assert fast.amplitude == pytest.approx(ref.amplitude, rel=1e-9)
+    assert abs(fast.frequency_hz - 733.37) < 1e-3  # the tone, to 1e-3 Hz (0.001 bin)
