@@ -209,10 +209,10 @@ def test_fit_line_is_the_same_with_either_search(
     t = np.arange(6 * n) / FS
     x = np.cos(2 * np.pi * 733.37 * t) + 0.01 * rng.standard_normal(t.size)
     spec = amplitude_spectrum(x, FS, nperseg=n)
-    args = (spec.power, spec.resolution_hz, n, "flattop", 733.0)
-    fast = fit_line(*args, noise_power=1e-6, search_bins=1.5)
+    df = spec.resolution_hz
+    fast = fit_line(spec.power, df, n, "flattop", 733.0, noise_power=1e-6, search_bins=1.5)
     monkeypatch.setenv("GEARBENCH_LINE_FIT", "scipy")
-    ref = fit_line(*args, noise_power=1e-6, search_bins=1.5)
+    ref = fit_line(spec.power, df, n, "flattop", 733.0, noise_power=1e-6, search_bins=1.5)
     # the centres agree to rounding (previous test); the fit at the centre is the same numpy
     assert fast.frequency_hz == pytest.approx(ref.frequency_hz, rel=1e-12)
     assert fast.amplitude == pytest.approx(ref.amplitude, rel=1e-9)
