@@ -25,7 +25,7 @@ from __future__ import annotations
 import functools
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -288,11 +288,85 @@ def _median_over_mean(averages: int) -> float:
     return float(scipy.stats.gamma(averages).median()) / averages
 
 
-def snr_spectrum_db(power: NDArray[np.float64], *, floor_bins: int = 257) -> NDArray[np.float64]:
-    """Power over its running median (dB, clipped at 0), for comb searches."""
-    floor = scipy.ndimage.median_filter(power, size=floor_bins, mode="nearest")
-    snr = 10 * np.log10(np.maximum(power, 1e-300) / np.maximum(floor, 1e-300))
-    return np.maximum(snr, 0.0)
+def snr_spectrum_db(
+    power: NDArray[np.float64], *, floor_bins: int = 257, only: NDArray[np.bool_] | None = None
+) -> NDArray[np.float64]:
+    """Power over its running median (dB, clipped at 0), for comb searches.
+
+    With ``only`` (a mask of bins, e.g. :func:`comb_read_bins`) the median runs over those
+    bins' neighbourhoods alone and every other bin reads 0; the masked bins hold the same
+    numbers as without it (each median sees the same ``floor_bins`` bins, the spectrum's
+    ends repeated as before).
+    """
+    if only is None:
+        floor = scipy.ndimage.median_filter(power, size=floor_bins, mode="nearest")
+        snr = 10 * np.log10(np.maximum(power, 1e-300) / np.maximum(floor, 1e-300))
+        return np.maximum(snr, 0.0)
+    out = np.zeros(power.shape[-1])
+    reach = floor_bins // 2
+    for a, b in _runs(only, gap=2 * reach):
+        lo, hi = max(0, a - reach), min(power.shape[-1], b + reach)
+        out[a:b] = snr_spectrum_db(power[lo:hi], floor_bins=floor_bins)[a - lo : b - lo]
+    return out
+
+
+def _runs(mask: NDArray[np.bool_], *, gap: int) -> list[tuple[int, int]]:
+    """``[start, stop)`` of the runs of True in ``mask``, runs closer than ``gap`` merged."""
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        return []
+    cut = np.flatnonzero(np.diff(idx) > gap)
+    starts = np.concatenate(([idx[0]], idx[cut + 1]))
+    stops = np.concatenate((idx[cut], [idx[-1]])) + 1
+    return list(zip(starts.tolist(), stops.tolist(), strict=True))
+
+
+def _comb_candidates(f_lo: float, f_hi: float, df: float, n_harmonics: int) -> NDArray[np.float64]:
+    if not 0 < f_lo < f_hi:
+        raise ProcessingError(f"comb search range must satisfy 0 < f_lo < f_hi, got {f_lo}, {f_hi}")
+    return np.arange(f_lo, f_hi, df / n_harmonics)
+
+
+def _comb_lines(
+    cands: NDArray[np.float64], teeth: tuple[int, int], n_harmonics: int
+) -> Iterator[tuple[int, NDArray[np.float64], list[tuple[NDArray[np.float64], ...]]]]:
+    """Per harmonic ``h``: ``(h, h f, [(h f + f / z, h f - f / z) per teeth number z])``."""
+    for h in range(1, n_harmonics + 1):
+        line = h * cands
+        yield h, line, [(line + cands / z, line - cands / z) for z in teeth]
+
+
+def _comb_bin(
+    freqs: NDArray[np.float64], df: float, f_max: float, n_bins: int
+) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """The bin nearest each frequency and whether it is read (in the spectrum, <= f_max)."""
+    k = np.rint(freqs / df).astype(np.int64)
+    return k, (freqs <= f_max) & (k >= 0) & (k < n_bins)
+
+
+def comb_read_bins(
+    n_bins: int,
+    df: float,
+    *,
+    f_lo: float,
+    f_hi: float,
+    f_max: float,
+    teeth_pinion: int,
+    teeth_gear: int,
+    n_harmonics: int = 3,
+) -> NDArray[np.bool_]:
+    """The bins whose SNR :func:`comb_search` with these arguments reads (a mask).
+
+    Each line's bin and its two neighbours (the search takes the largest of the three).
+    """
+    cands = _comb_candidates(f_lo, f_hi, df, n_harmonics)
+    need = np.zeros(n_bins + 2, dtype=bool)  # one spare bin each side for the neighbours
+    for _, line, pairs in _comb_lines(cands, (teeth_pinion, teeth_gear), n_harmonics):
+        for f in (line, *(g for pair in pairs for g in pair)):
+            k, ok = _comb_bin(f, df, f_max, n_bins)
+            for d in (0, 1, 2):
+                need[k[ok] + d] = True
+    return need[1:-1]
 
 
 def comb_search(
@@ -311,26 +385,21 @@ def comb_search(
     ``snr_db`` is a clipped SNR spectrum (sum over channels allowed). Candidates run from
     ``f_lo`` to ``f_hi`` in steps of ``df / n_harmonics``; lines above ``f_max`` score 0.
     """
-    if not 0 < f_lo < f_hi:
-        raise ProcessingError(f"comb search range must satisfy 0 < f_lo < f_hi, got {f_lo}, {f_hi}")
+    cands = _comb_candidates(f_lo, f_hi, df, n_harmonics)
     n_bins = snr_db.shape[-1]
     local = scipy.ndimage.maximum_filter1d(snr_db, size=3, mode="nearest")
-    cands = np.arange(f_lo, f_hi, df / n_harmonics)
     score = np.zeros_like(cands)
 
     def gather(freqs: NDArray[np.float64]) -> NDArray[np.float64]:
-        k = np.rint(freqs / df).astype(np.int64)
-        ok = (freqs <= f_max) & (k >= 0) & (k < n_bins)
+        k, ok = _comb_bin(freqs, df, f_max, n_bins)
         out = np.zeros_like(freqs)
         out[ok] = local[k[ok]]
         return out
 
-    for h in range(1, n_harmonics + 1):
-        line = h * cands
+    for h, line, pairs in _comb_lines(cands, (teeth_pinion, teeth_gear), n_harmonics):
         score += gather(line) / h
-        for z in (teeth_pinion, teeth_gear):
-            fs_shaft = cands / z
-            score += 0.5 * (gather(line + fs_shaft) + gather(line - fs_shaft)) / h
+        for up, down in pairs:
+            score += 0.5 * (gather(up) + gather(down)) / h
     if not np.any(score > 0):
         raise ProcessingError(
             f"no mesh line found between {f_lo:.4g} and {f_hi:.4g} Hz: the spectrum has no "

@@ -8,6 +8,8 @@ rounding of the quantities involved (stated per test).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 import scipy.interpolate
@@ -17,9 +19,12 @@ from processing.mesh import (
     _centre_search,
     _scipy_centre,
     _ZoomedDTFT,
+    comb_read_bins,
+    comb_search,
     fit_line,
     fit_lines_fixed,
     refine_tone,
+    snr_spectrum_db,
 )
 from processing.order_tracking import phase_deviation_cycles
 from processing.orders import (
@@ -217,3 +222,27 @@ def test_fit_line_is_the_same_with_either_search(
     assert fast.frequency_hz == pytest.approx(ref.frequency_hz, rel=1e-12)
     assert fast.amplitude == pytest.approx(ref.amplitude, rel=1e-9)
     assert abs(fast.frequency_hz - 733.37) < 1e-3  # the tone, to 1e-3 Hz (0.001 bin)
+
+
+@pytest.mark.parametrize("band", [(700.0, 770.0), (40.0, 2000.0), (3000.0, 4090.0)])
+def test_comb_search_on_the_bins_it_reads_equals_the_full_snr(
+    band: tuple[float, float], rng: np.random.Generator
+) -> None:
+    """The median floor over the read bins' neighbourhoods alone: the same numbers there.
+
+    A median is an exact selection, so the masked bins must be identical, and so must the
+    search (its candidate and score) on the masked SNR; bands reaching both spectrum ends.
+    """
+    n_bins, df = 16385, 0.25
+    power = rng.exponential(1.0, n_bins)
+    power[rng.integers(0, n_bins, 60)] *= 1e3  # lines
+    comb: dict[str, Any] = {"f_lo": band[0], "f_hi": band[1], "f_max": 4096.0, "teeth_pinion": 55}
+    need = comb_read_bins(n_bins, df, teeth_gear=75, **comb)
+    full = snr_spectrum_db(power)
+    part = snr_spectrum_db(power, only=need)
+    np.testing.assert_array_equal(part[need], full[need])
+    assert np.all(part[~need] == 0.0)
+    assert need.sum() < n_bins  # it is a subset
+    assert comb_search(part, df, teeth_gear=75, **comb) == comb_search(
+        full, df, teeth_gear=75, **comb
+    )

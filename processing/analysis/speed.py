@@ -10,6 +10,7 @@ track) tells whether the speed was steady.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,7 +18,7 @@ from numpy.typing import NDArray
 from gearbench_core.notices import Notice
 from processing.analysis.lines import MeshPlan
 from processing.errors import ProcessingError
-from processing.mesh import comb_search, fit_line, refine_tone, snr_spectrum_db
+from processing.mesh import comb_read_bins, comb_search, fit_line, refine_tone, snr_spectrum_db
 from processing.spectra import Spectrum
 
 
@@ -62,18 +63,19 @@ def estimate_mesh_frequency(
             f"({s.alias_free_fraction:g} fs = {plan.f_max_hz:g} Hz)"
         )
     df = spec.resolution_hz
-    snr = sum(snr_spectrum_db(spec.power[i]) for i in live)
+    comb: dict[str, Any] = {  # comb_search's arguments
+        "f_lo": lo,
+        "f_hi": hi,
+        "f_max": plan.f_max_hz,
+        "teeth_pinion": plan.teeth_pinion,
+        "teeth_gear": plan.teeth_gear,
+        "n_harmonics": s.n_harmonics,
+    }
+    # the SNR of the bins the search reads alone (the same numbers there, 5x less median work)
+    need = comb_read_bins(spec.power.shape[-1], df, **comb)
+    snr = sum(snr_spectrum_db(spec.power[i], only=need) for i in live)
     try:
-        f0 = comb_search(
-            np.asarray(snr),
-            df,
-            f_lo=lo,
-            f_hi=hi,
-            f_max=plan.f_max_hz,
-            teeth_pinion=plan.teeth_pinion,
-            teeth_gear=plan.teeth_gear,
-            n_harmonics=s.n_harmonics,
-        )
+        f0 = comb_search(np.asarray(snr), df, **comb)
     except ProcessingError:
         return _fallback(
             plan, nominal_rpm, "no line above the noise floor in the search band", notices
