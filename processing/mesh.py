@@ -150,11 +150,11 @@ def _centre_search(
     The compiled bounded Brent search of :mod:`processing.line_fit_kernel`, or scipy's (the
     reference) when the power is not a float64 vector or ``GEARBENCH_LINE_FIT=scipy``.
     """
-    from processing.line_fit_kernel import bounded_centre
-
     p = np.ascontiguousarray(power)
     if p.dtype != np.float64 or p.ndim != 1 or os.environ.get("GEARBENCH_LINE_FIT") == "scipy":
         return functools.partial(_scipy_centre, power, window, nperseg, noise_power)
+    from processing.line_fit_kernel import bounded_centre
+
     coeffs = np.asarray(_check_window(window), dtype=np.float64)
     half = _FIT_HALF[window]
     n = int(nperseg)
