@@ -151,8 +151,9 @@ def release_freed_memory() -> bool:
     A stage's large temporaries are freed when it ends, but glibc keeps much of that memory
     in its heap (its mmap threshold grows with the arrays freed), so the next stage would
     start from the previous one's peak. Trimming between stages lowers a long ``validate``'s
-    peak RSS by 10-20 MB (docs/endurance.md) for well under a millisecond. A no-op (False) on
-    a C library without ``malloc_trim`` (macOS, musl, Windows).
+    peak RSS by 10-20 MB (docs/endurance.md) for well under a millisecond. Arrow's memory pool,
+    if pyarrow is loaded, gives back its unused memory too. False (the heap untouched) on a C
+    library without ``malloc_trim`` (macOS, musl, Windows).
     """
     global _TRIM
     if _TRIM is None:
@@ -162,6 +163,11 @@ def release_freed_memory() -> bool:
             _TRIM = ctypes.CDLL(None).malloc_trim
         except (AttributeError, OSError, TypeError):
             _TRIM = False
+    arrow = sys.modules.get("pyarrow")  # never imported for this
+    if arrow is not None:
+        # Arrow's own allocator (mimalloc) keeps what a Parquet write freed: ~11 of the ~15 MB
+        # the first write of a process adds
+        arrow.default_memory_pool().release_unused()
     if _TRIM is False:
         return False
     _TRIM(0)

@@ -171,6 +171,7 @@ def _validate(
         for name in models:
             with stages.stage(_STAGE_NAMES[name]):
                 runs.append(_run_model(bench, name))
+        bench.forget_coefficients()  # the models' 10 MB grids; a calibration makes them again
         measured = _measured_features(analysis)
         with stages.stage("predicted sensor features"):
             predicted = predicted_table(runs, analysis, stream, metadata, n)

@@ -77,6 +77,20 @@ def test_lumped_prediction_matches_the_synthetic_source_output() -> None:
             assert abs(np.angle(np.exp(1j * (measured - predicted)))) < 0.01, (ch, k)
 
 
+def test_forgotten_coefficients_come_back_the_same() -> None:
+    """validate drops the bench's cached modulation grids after its models (memory); a later
+    user (calibration, a run-up sweep) gets the same numbers computed again."""
+    bench = _bench(SyntheticConfig(duration_s=1.0))
+    before = bench.coefficients()
+    assert bench.coefficients() is before  # cached
+    bench.forget_coefficients()
+    again = bench.coefficients()
+    assert again is not before
+    assert len(again) == len(before)
+    for a, b in zip(again, before, strict=True):
+        np.testing.assert_array_equal(a, b)  # the same computation: identical
+
+
 def test_signal_synthesis_is_exact_and_noise_has_the_requested_rms() -> None:
     h = np.zeros((1, 3), dtype=np.complex128)
     h[0, 1] = 2.0 * np.exp(0.3j)

@@ -101,6 +101,15 @@ class PredictionBench:
         assert isinstance(coefs, tuple)
         return coefs
 
+    def forget_coefficients(self) -> None:
+        """Drop the cached :meth:`coefficients` (computed again if asked for).
+
+        They are a complex grid per harmonic (10.5 MB for the seed's pair), kept for repeated
+        evaluations (calibration); a ``validate`` drops them once its models have run, before
+        its peak (docs/endurance.md).
+        """
+        self._cache.pop("coefficients", None)
+
 
 STIFFNESS_SOURCES: tuple[str, ...] = ("seed", "geometry")
 """Mesh stiffness sources of the lumped prediction (:func:`lumped_params_for`)."""
