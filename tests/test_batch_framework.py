@@ -13,6 +13,7 @@ import json
 import math
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -266,6 +267,26 @@ def test_chunk_size_is_one_in_process_and_bounded_on_dask() -> None:
     assert chunk_size(40, dask2) == 5  # 4 chunks per worker thread at least
     assert chunk_size(10_000, dask2) == MAX_CHUNK
     assert chunk_size(3, dask2) == 1
+
+
+def test_chunks_shrink_towards_the_end_with_several_workers() -> None:
+    """Guided chunks: every item once, in order; sizes never grow; the tail is single items;
+    one worker thread (or an unknown count) keeps the fixed size."""
+    from gearbench.batch.runner import _chunks
+
+    def sizes(n: int, size: int, left: int | None = None, threads: int = 1) -> list[int]:
+        items: list[Any] = list(range(n))  # stand-ins for jobs: _chunks only counts them
+        got = list(_chunks(iter(items), size, left=left, threads=threads))
+        assert [x for c in got for x in c] == items
+        return [len(c) for c in got]
+
+    two = sizes(40, 5, left=40, threads=2)
+    assert two[0] == 5 and two == sorted(two, reverse=True)
+    assert two[-4:] == [1, 1, 1, 1]  # the last chunks: 4 x (1 per thread) single items
+    assert len(two) < 40 // 2  # still far fewer tasks than items
+    assert sizes(40, 8, left=40, threads=1) == [8] * 5
+    assert sizes(13, 5) == [5, 5, 3]
+    assert sizes(1000, 8, left=1000, threads=2)[:50] == [8] * 50  # long batches: full chunks
 
 
 def test_chunked_batch_fails_only_the_bad_item_and_retries_a_dead_chunk_singly(

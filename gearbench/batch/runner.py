@@ -201,9 +201,26 @@ def chunk_size(n_items: int, pool: Pool) -> int:
     return max(1, min(MAX_CHUNK, n_items // (CHUNKS_PER_THREAD * threads)))
 
 
-def _chunks(jobs: Iterator[Job], size: int) -> Iterator[tuple[Job, ...]]:
-    """``jobs`` in consecutive tuples of ``size`` (the last may be shorter), read lazily."""
-    while chunk := tuple(itertools.islice(jobs, size)):
+def _chunks(
+    jobs: Iterator[Job], size: int, *, left: int | None = None, threads: int = 1
+) -> Iterator[tuple[Job, ...]]:
+    """``jobs`` in consecutive tuples of at most ``size``, read lazily.
+
+    With several worker threads and ``left`` (the items to come) known, the chunks shrink as
+    the work runs out (guided self-scheduling: ``ceil(left / (CHUNKS_PER_THREAD threads))``,
+    the last ones single items), so the workers finish together: with fixed chunks of 5 a
+    two-worker batch of 40 one-minute recordings left one worker idle for up to half a second
+    of its ~2.3 s, while the other ran its last chunk. One worker takes fixed chunks.
+    """
+    while True:
+        n = size
+        if left is not None and threads > 1:
+            n = max(1, min(size, -(-left // (CHUNKS_PER_THREAD * threads))))
+        chunk = tuple(itertools.islice(jobs, n))
+        if not chunk:
+            return
+        if left is not None:
+            left -= len(chunk)
         yield chunk
 
 
@@ -342,7 +359,8 @@ def run_batch(
             description, n_workers = pool.description, pool.n_workers
             on_skip = lambda: bar.update(1)  # noqa: E731
             size = chunk_size(left, pool)
-            chunks = _chunks(itertools.chain([first], todo), size)
+            threads = max(1, pool.window // 2)
+            chunks = _chunks(itertools.chain([first], todo), size, left=left, threads=threads)
             retry: list[Job] = []
             for chunk, fut in run_unordered(
                 pool, run_chunk, chunks, lambda c: (task, [j.args for j in c])
