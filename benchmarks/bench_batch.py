@@ -21,7 +21,9 @@ the other phases load both cores: this machine slows by ~1.4x under a minute of 
    batch's own hashing, run id and rows);
    and the targets themselves on *warm* clusters (a ``LocalCluster`` of 1 and one of 2 workers
    started once, warmed with a small batch, then ``analyze_batch`` over all ``N`` timed on each
-   in turn, three rounds, medians; CPU of every process by psutil): the per-worker throughput
+   in turn, five rounds, medians; the scaling is the median of each round's 2-worker rate over
+   the 1-worker rate measured just before it; CPU of every process by psutil): the per-worker
+   throughput
    once a cluster is up, since a cluster's start-up (processes, imports) is a cost per batch,
    not per recording;
 3. the speed of each core: the analysis of one recording pinned to each core in turn
@@ -65,7 +67,7 @@ T0_NS = 1_796_000_000 * 10**9  # 2026-11-30 00:53 UTC: fixed, so the cache is re
 TARGET_PER_WORKER = 8.0  # one-minute recordings per second per worker (issue 18)
 TARGET_SCALING = 1.7  # 2 workers over 1
 FLEET_N, FLEET_MIN = 10_000, 60.0  # 10,000 hour-long recordings
-WARM_ROUNDS = 3  # warm-cluster rounds, 1 and 2 workers taking turns; the targets use medians
+WARM_ROUNDS = 5  # warm-cluster rounds, 1 and 2 workers taking turns; the targets use medians
 REST_S = 30.0  # idle before the timed phases when the recordings were just generated
 
 
@@ -435,12 +437,16 @@ def main(quick: bool, n: int | None = None) -> int:
         f">= {TARGET_PER_WORKER:g}",
         w2 >= TARGET_PER_WORKER,
     )
+    # paired in time: each round's 2-worker rate over the 1-worker rate measured just before it
+    # (the machine's speed drifts over the minute; the ratio of the medians is printed too)
+    scaling = statistics.median(b[0] / a[0] for a, b in zip(rounds[1], rounds[2], strict=True))
+    print(f"scaling, ratio of the medians: {2 * w2 / w1:.3f} x (printed, not the target)")
     ok &= report(
-        "warm scaling 2 workers / 1 worker",
-        2 * w2 / w1,
+        "warm scaling 2 workers / 1 worker (median of the rounds' ratios)",
+        scaling,
         "x",
         f">= {TARGET_SCALING:g}",
-        2 * w2 / w1 >= TARGET_SCALING,
+        scaling >= TARGET_SCALING,
     )
     for w in (1, 2):
         report(
