@@ -71,10 +71,11 @@ def estimate_mesh_frequency(
         "teeth_gear": plan.teeth_gear,
         "n_harmonics": s.n_harmonics,
     }
-    # the SNR of the bins the search reads alone (the same numbers there, 5x less median work)
-    need = comb_read_bins(spec.power.shape[-1], df, **comb)
-    snr = sum(snr_spectrum_db(spec.power[i], only=need) for i in live)
     try:
+        # the SNR of the bins the search reads alone (the same numbers there, 5x less median
+        # work); both raise ProcessingError for a band comb_search refuses
+        need = comb_read_bins(spec.power.shape[-1], df, **comb)
+        snr = sum(snr_spectrum_db(spec.power[i], only=need) for i in live)
         f0 = comb_search(np.asarray(snr), df, **comb)
     except ProcessingError:
         return _fallback(
