@@ -4,16 +4,17 @@
 window's kernel to the power in the main-lobe bins around ``c``. scipy's bounded Brent search
 (``minimize_scalar(method="bounded")``) ran that in Python, with a dozen small numpy calls per
 evaluation (the shifted Dirichlet kernels of :func:`processing.spectra.window_kernel` and the
-sums of ``processing.mesh._ls_amplitude2``): ~0.45 ms per line, 17 lines per analysed
-recording, 9 % of the analysis. :func:`bounded_centre` is the same search — scipy's algorithm
-statement by statement, the same steps, tolerances and evaluation count — on the same
-arithmetic in scalar loops: ~10 us per line.
+sums of ``processing.mesh._ls_amplitude2``): ~1.4 ms per line, 17 lines per analysed
+recording, 8-9 % of the analysis. :func:`bounded_centre` is the same search — scipy's
+algorithm statement by statement, the same steps, tolerances and evaluation count — on the
+same arithmetic in scalar loops (the complex exponentials as a cosine and a sine): ~0.09 ms
+per line.
 
-The kernel's sines and complex exponentials come from the C library here and from numpy's
-vectorised loops there, which may differ in the last bit; so may the search's path where two
-misfits tie to rounding. The centres agree to well inside the search tolerance (``xatol``);
-:func:`processing.mesh.fit_line` then evaluates the fit at the centre found with the numpy
-functions, as before (``tests/test_processing_mesh.py`` compares the two searches).
+The kernel's sines and cosines come from the C library here and from numpy's vectorised loops
+there, which may differ in the last bit; so may the search's path where two misfits tie to
+rounding. The centres agree to ~1e-13 bin, far inside the search tolerance (``xatol``, 1e-5
+bin); :func:`processing.mesh.fit_line` then evaluates the fit at the centre found with the
+numpy functions, as before (``tests/test_processing_fast_paths.py`` compares the searches).
 Imported (and compiled, or loaded from numba's cache) on the first line fit of a process.
 """
 
