@@ -152,8 +152,8 @@ def release_freed_memory() -> bool:
     in its heap (its mmap threshold grows with the arrays freed), so the next stage would
     start from the previous one's peak. Trimming between stages lowers a long ``validate``'s
     peak RSS by 10-20 MB (docs/endurance.md) for well under a millisecond. Arrow's memory pool,
-    if pyarrow is loaded, gives back its unused memory too. False (the heap untouched) on a C
-    library without ``malloc_trim`` (macOS, musl, Windows).
+    if pyarrow is loaded, gives back its unused memory too. False (the C heap untouched) on a
+    C library without ``malloc_trim`` (macOS, musl, Windows).
     """
     global _TRIM
     if _TRIM is None:

@@ -197,8 +197,12 @@ def chunk_size(n_items: int, pool: Pool) -> int:
     """
     if pool.scheduler_address is None:
         return 1
-    threads = max(1, pool.window // 2)
-    return max(1, min(MAX_CHUNK, n_items // (CHUNKS_PER_THREAD * threads)))
+    return max(1, min(MAX_CHUNK, n_items // (CHUNKS_PER_THREAD * _worker_threads(pool))))
+
+
+def _worker_threads(pool: Pool) -> int:
+    """The pool's worker threads: its window holds two tasks per thread (``open_pool``)."""
+    return max(1, pool.window // 2)
 
 
 def _chunks(
@@ -359,8 +363,9 @@ def run_batch(
             description, n_workers = pool.description, pool.n_workers
             on_skip = lambda: bar.update(1)  # noqa: E731
             size = chunk_size(left, pool)
-            threads = max(1, pool.window // 2)
-            chunks = _chunks(itertools.chain([first], todo), size, left=left, threads=threads)
+            chunks = _chunks(
+                itertools.chain([first], todo), size, left=left, threads=_worker_threads(pool)
+            )
             retry: list[Job] = []
             for chunk, fut in run_unordered(
                 pool, run_chunk, chunks, lambda c: (task, [j.args for j in c])
