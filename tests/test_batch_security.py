@@ -44,6 +44,17 @@ def _tick_ms() -> float:
     return 1e3 * parse_timedelta(dask.config.get("distributed.admin.tick.interval"))
 
 
+def _monitor_periods_s() -> tuple[float, float]:
+    """The worker's memory-monitor and system-monitor periods (s), as its server runs them."""
+    from distributed import get_worker
+
+    w = get_worker()
+    return (
+        float(w.memory_manager.memory_monitor_interval),
+        w.periodic_callbacks["monitor"].callback_time / 1e3,
+    )
+
+
 def _check_loopback_cluster(expect_protocol: str) -> None:
     with open_pool(ExecutorSpec(kind="dask", workers=1)) as pool:
         assert pool.scheduler_address is not None
@@ -72,6 +83,8 @@ def _check_loopback_cluster(expect_protocol: str) -> None:
         assert pool.executor.submit(_profiling_on).result(timeout=60) is False
         # nor wakes every 20 ms to time its event loop (issue 18)
         assert pool.executor.submit(_tick_ms).result(timeout=60) == 1000.0
+        # and samples its memory once a second, its system monitor every 2 s (issue 18)
+        assert pool.executor.submit(_monitor_periods_s).result(timeout=60) == (1.0, 2.0)
 
 
 @pytest.mark.skipif(not executors.tls_available(), reason="cryptography is not installed")

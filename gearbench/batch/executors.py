@@ -55,6 +55,14 @@ WORKER_CONFIG: dict[str, object] = {
     # 3 s): 2-3 ms of the client's CPU per one-minute recording in a warm 1-worker batch,
     # about a third of its event loop's. Once a second still catches a 3 s stall.
     "distributed.admin.tick.interval": "1s",
+    # Each server samples its own memory (psutil) every 100 ms for spilling, pausing and the
+    # nanny's kill at 95 % of the limit, and its system monitor (CPU, memory, network, disk)
+    # every 500 ms for the dashboard and the heartbeats. A batch task holds one recording's
+    # analysis (~0.1 GB) and spills nothing, so once a second and every 2 s serve: an idle
+    # 2-worker cluster took 30 ms/s of the client's CPU (scheduler and nannies) and 12 ms/s
+    # of each worker's, and takes 11 and 4 (issue 18; idle CPU over 10 s, psutil).
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
 }
 
 
