@@ -264,7 +264,8 @@ def test_chunk_size_is_one_in_process_and_bounded_on_dask() -> None:
     local = Pool(InProcessExecutor(), "local", 1, 1)
     assert chunk_size(1000, local) == 1
     dask2 = Pool(InProcessExecutor(), "dask", 2, 4, scheduler_address="tcp://127.0.0.1:1")
-    assert chunk_size(40, dask2) == 5  # 4 chunks per worker thread at least
+    assert chunk_size(20, dask2) == 5  # 2 chunks per worker thread at least (2 threads)
+    assert chunk_size(40, dask2) == MAX_CHUNK
     assert chunk_size(10_000, dask2) == MAX_CHUNK
     assert chunk_size(3, dask2) == 1
 
@@ -287,6 +288,8 @@ def test_chunks_shrink_towards_the_end_with_several_workers() -> None:
     assert sizes(40, 8, left=40, threads=1) == [8] * 5
     assert sizes(13, 5) == [5, 5, 3]
     assert sizes(1000, 8, left=1000, threads=2)[:50] == [8] * 50  # long batches: full chunks
+    # the two-worker batch of the benchmark: 11 tasks (18 with 4 chunks per thread)
+    assert sizes(40, 8, left=40, threads=2) == [8, 8, 6, 5, 4, 3, 2, 1, 1, 1, 1]
 
 
 def test_chunked_batch_fails_only_the_bad_item_and_retries_a_dead_chunk_singly(

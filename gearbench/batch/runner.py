@@ -183,8 +183,14 @@ def run_chunk(
 
 MAX_CHUNK = 8
 """Most items one executor task runs (:func:`chunk_size`)."""
-CHUNKS_PER_THREAD = 4
-"""Chunks each worker thread gets at least, so the last ones balance across workers."""
+CHUNKS_PER_THREAD = 2
+"""Chunks each worker thread gets at least; the guided chunks (:func:`_chunks`) shrink by it.
+
+With 4 (until session 7 of issue 18) a two-worker batch of 40 one-minute recordings ran 18
+tasks; with 2 it runs 11 and takes 6 % less CPU per recording, 7 % more recordings/s (the
+medians of 12 interleaved rounds on one cluster); with 1 (8 tasks) its last chunks are too
+large to balance and it runs 7 % slower than with 2.
+"""
 
 
 def chunk_size(n_items: int, pool: Pool) -> int:
@@ -214,7 +220,8 @@ def _chunks(
     the work runs out (guided self-scheduling: ``ceil(left / (CHUNKS_PER_THREAD threads))``,
     the last ones single items), so the workers finish together: with fixed chunks of 5 a
     two-worker batch of 40 one-minute recordings left one worker idle for up to half a second
-    of its ~2.3 s, while the other ran its last chunk. One worker takes fixed chunks.
+    of its ~2.3 s, while the other ran its last chunk. Guided, the same batch runs chunks of
+    8, 8, 6, 5, 4, 3, 2 and four single items. One worker takes fixed chunks.
     """
     while True:
         n = size
