@@ -21,8 +21,9 @@ the other phases load both cores: this machine slows by ~1.4x under a minute of 
    batch's own hashing, run id and rows);
    and the targets themselves on *warm* clusters (a ``LocalCluster`` of 1 and one of 2 workers
    started once, warmed with a small batch, then ``analyze_batch`` over all ``N`` timed on each
-   in turn, five rounds, medians; the scaling is the median of each round's 2-worker rate over
-   the 1-worker rate measured just before it; CPU of every process by psutil): the per-worker
+   in turn, six rounds, the order alternating (1, 2 | 2, 1 | ...), medians; the scaling is the
+   median of each round's 2-worker rate over its 1-worker rate; CPU of every process by
+   psutil): the per-worker
    throughput
    once a cluster is up, since a cluster's start-up (processes, imports) is a cost per batch,
    not per recording;
@@ -67,7 +68,7 @@ T0_NS = 1_796_000_000 * 10**9  # 2026-11-30 00:53 UTC: fixed, so the cache is re
 TARGET_PER_WORKER = 8.0  # one-minute recordings per second per worker (issue 18)
 TARGET_SCALING = 1.7  # 2 workers over 1
 FLEET_N, FLEET_MIN = 10_000, 60.0  # 10,000 hour-long recordings
-WARM_ROUNDS = 5  # warm-cluster rounds, 1 and 2 workers taking turns; the targets use medians
+WARM_ROUNDS = 6  # warm-cluster rounds, 1 and 2 workers taking turns; the targets use medians
 REST_S = 30.0  # idle before the timed phases when the recordings were just generated
 
 
@@ -256,7 +257,9 @@ def steady_state(
                 specs[w] = ExecutorSpec(kind="dask", scheduler=cluster.scheduler_address)
                 analyze_batch(paths[: 3 * w], work / f"warm{w}", executor=specs[w])
             for r in range(rounds):
-                for w in workers:
+                # the order alternates (1, 2 | 2, 1 | ...): a drift of the machine's speed
+                # within the rounds favours neither cluster
+                for w in workers if r % 2 == 0 else workers[::-1]:
                     c0, t0 = _tree_cpu(me), time.perf_counter()
                     s = analyze_batch(paths, work / f"run{w}-{r}", executor=specs[w])
                     wall, cpu = time.perf_counter() - t0, _tree_cpu(me) - c0
@@ -437,7 +440,7 @@ def main(quick: bool, n: int | None = None) -> int:
         f">= {TARGET_PER_WORKER:g}",
         w2 >= TARGET_PER_WORKER,
     )
-    # paired in time: each round's 2-worker rate over the 1-worker rate measured just before it
+    # paired in time: each round's 2-worker rate over its 1-worker rate, measured beside it
     # (the machine's speed drifts over the minute; the ratio of the medians is printed too)
     scaling = statistics.median(b[0] / a[0] for a, b in zip(rounds[1], rounds[2], strict=True))
     print(f"scaling, ratio of the medians: {2 * w2 / w1:.3f} x (printed, not the target)")
