@@ -163,6 +163,28 @@ def _varint(value: int) -> bytes:
         return bytes(((value & 0x7F) | 0x80, value >> 7))
     if value < 0x200000:
         return bytes(((value & 0x7F) | 0x80, ((value >> 7) & 0x7F) | 0x80, value >> 14))
+    # 4 and 5 bytes unrolled: a block's first sample passes 2^21 after 256 s at 8192 Hz and
+    # stays below 2^35 for 48 days; the loop below takes ~0.6 us for a 4-byte value, these
+    # ~0.24 us (a block writes four: its first sample and sequence, in samples and summary)
+    if value < 0x10000000:
+        return bytes(
+            (
+                (value & 0x7F) | 0x80,
+                ((value >> 7) & 0x7F) | 0x80,
+                ((value >> 14) & 0x7F) | 0x80,
+                value >> 21,
+            )
+        )
+    if value < 0x800000000:
+        return bytes(
+            (
+                (value & 0x7F) | 0x80,
+                ((value >> 7) & 0x7F) | 0x80,
+                ((value >> 14) & 0x7F) | 0x80,
+                ((value >> 21) & 0x7F) | 0x80,
+                value >> 28,
+            )
+        )
     out = bytearray()
     while value > 0x7F:
         out.append((value & 0x7F) | 0x80)
@@ -262,12 +284,9 @@ def sample_block_parts(
 
     The samples are a view of ``data``: a writer appends them without building the message.
     """
-    if first_sample < 0x200000 and sequence < 0x200000:  # fields 1, 2 in 1..3-byte varints
-        head = (b"\x08" + _varint(first_sample) if first_sample else b"") + (
-            b"\x10" + _varint(sequence) if sequence else b""
-        )
-    else:
-        head = _uint_field(1, first_sample) + _uint_field(2, sequence)
+    head = (b"\x08" + _varint(first_sample) if first_sample else b"") + (
+        b"\x10" + _varint(sequence) if sequence else b""
+    )  # fields 1 and 2 (_uint_field, inlined)
     tail = _sample_block_tail(data.shape[0], data.shape[1], fs_hz)
     samples = np.ascontiguousarray(data, dtype="<f4").data.cast("B")  # len() is in bytes
     if tacho is None:

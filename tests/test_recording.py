@@ -156,7 +156,12 @@ def test_file_is_standard_indexed_mcap_readable_by_the_library(rec_path: Path) -
         assert msg.log_time == STREAM.start_time_ns
 
 
-@pytest.mark.parametrize("first", [0, 1, 127, 128, 2**40 + 3])
+# the varint lengths' edges (1..5 bytes unrolled, the loop beyond)
+VARINT_EDGES = [0, 1, 127, 128, 2**14 - 1, 2**14, 2**21 - 1, 2**21, 2**28 - 1, 2**28]
+VARINT_EDGES += [2**35 - 1, 2**35, 2**40 + 3, 2**63 - 1]
+
+
+@pytest.mark.parametrize("first", VARINT_EDGES)
 def test_hand_built_protobuf_equals_protobuf_serialization(
     rng: np.random.Generator, first: int
 ) -> None:
@@ -182,6 +187,23 @@ def test_hand_built_protobuf_equals_protobuf_serialization(
     ) + bytes([0x78, 0x05])  # field 15, varint 5
     again = ms.decode_sample_block(shuffled)
     assert again.first_sample == first and bits(again.data).tobytes() == bits(d).tobytes()
+
+
+@pytest.mark.parametrize("first", VARINT_EDGES)
+def test_block_summary_encoder_equals_protobuf_serialization(
+    rng: np.random.Generator, first: int
+) -> None:
+    stats = rng.standard_normal((2, 3)).astype(np.float32)
+    enc = ms.BlockSummaryEncoder(3, 812.5, 150.25)
+    expected = ms.message_class(ms.SCHEMA_SUMMARY)(  # type: ignore[call-arg]
+        first_sample=first,
+        sequence=first // 5,
+        rms=stats[0].tolist(),
+        peak=stats[1].tolist(),
+        speed_rpm=812.5,
+        load_torque_nm=150.25,
+    ).SerializeToString()
+    assert enc(first, first // 5, stats) == expected
 
 
 def test_summary_channel_holds_block_rms_and_peak(rec_path: Path, data: np.ndarray) -> None:
