@@ -54,6 +54,7 @@ if TYPE_CHECKING:
     from gearbench.stream_pass import BlockSink
     from gearbench.verdicts import ConditionOptions
     from gearbench.viz.offline import RecordingView
+    from gearbench.warmup import KernelWarmup
     from models.bench import BenchParams
     from models.lumped import LumpedParams
     from processing.analysis import AnalysisResult
@@ -128,6 +129,7 @@ def _validate(
     scored: Sequence[str] | None = None,
     condition: ConditionOptions | None = None,
     stiffness: str = "seed",
+    warmup: KernelWarmup | None = None,
 ) -> JobResult:
     from gearbench.analysis import recording_warnings
     from gearbench.runup import RUNUP_CHANGE, runup_requested
@@ -170,6 +172,8 @@ def _validate(
         runs: list[ModelRun] = []
         for name in models:
             with stages.stage(_STAGE_NAMES[name]):
+                if name == "contact" and warmup is not None:
+                    warmup.wait()  # its kernels, compiled on the other core meanwhile
                 runs.append(_run_model(bench, name))
         bench.forget_coefficients()  # the models' 10 MB grids; a calibration makes them again
         measured = _measured_features(analysis)
@@ -450,11 +454,9 @@ def run_main_job(config: RunConfig | None = None, *, progress: Progress | None =
     -------
     JobResult
     """
-    cfg = config or RunConfig()
-    from acquisition.recording import record
-    from acquisition.synthetic import SyntheticConfig, SyntheticNI9234
-    from models.geometry import OperatingPoint
+    from gearbench.warmup import start_contact_warmup
 
+    cfg = config or RunConfig()
     out = cfg.out_dir if cfg.out_dir is not None else Path("out") / cfg.run_id
     make_output_folder(out)
     rec_dir = cfg.out_dir if cfg.out_dir is not None else cfg.recordings_dir
@@ -462,6 +464,26 @@ def run_main_job(config: RunConfig | None = None, *, progress: Progress | None =
     rec_path = rec_dir / f"{cfg.run_id}.mcap"
     total = 5 + int(cfg.report) + len(cfg.models) + int(cfg.calibrate) + int(cfg.rerun)
     stages = Stages(progress, total)
+    # a fresh install: the contact kernels compile on the other core during the first stages
+    warmup = start_contact_warmup(cfg.models)
+    try:
+        return _run_main_job(cfg, out, rec_path, stages, warmup, progress)
+    finally:
+        warmup.close()
+
+
+def _run_main_job(
+    cfg: RunConfig,
+    out: Path,
+    rec_path: Path,
+    stages: Stages,
+    warmup: KernelWarmup,
+    progress: Progress | None,
+) -> JobResult:
+    from acquisition.recording import record
+    from acquisition.synthetic import SyntheticConfig, SyntheticNI9234
+    from models.geometry import OperatingPoint
+
     syn = SyntheticConfig(
         duration_s=cfg.duration_s,
         operating_point=OperatingPoint(cfg.speed_rpm, cfg.load_torque_nm),
@@ -500,6 +522,7 @@ def run_main_job(config: RunConfig | None = None, *, progress: Progress | None =
         scored=cfg.scored_models,
         condition=cfg.condition,
         stiffness=cfg.stiffness,
+        warmup=warmup,
     )
 
 
