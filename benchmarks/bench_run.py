@@ -13,6 +13,16 @@ The ratio cold / warm is the price of compilation. Each run writes to a temporar
 uses the default job (800 rpm, 165 N m, 10 s, both models, report, .rrd). Also reported: the
 report stage of the warm run (issue 16: <= 2 s), from the JSON's stage times.
 
+Issue 18's targets, measured in the same run:
+
+- **cold start**: the cold run's stages (the sum of the JSON's stage times: what the job does
+  once the command has started) <= 20 s, and the second run <= 8 s wall (the median of the
+  warm repeats);
+- **command start**: ``gearbench --help``, ``gearbench --version`` and a usage error (an
+  unknown option of ``run``) each <= 0.3 s wall in a fresh process, the median of 7; the
+  baseline is the bare interpreter (``python -c pass``) in the same minute, and the ratio
+  says what the command adds to it.
+
 Run: ``.venv/bin/python benchmarks/bench_run.py [--quick]`` (``--quick``: one warm repeat).
 
 ``--long [SECONDS]`` instead measures ``gearbench validate`` of a long recording (default one
@@ -41,8 +51,48 @@ ROOT = Path(__file__).resolve().parent.parent
 GEARBENCH = [sys.executable, "-m", "gearbench"]
 
 
-def _run_once(out: Path, cache: Path) -> tuple[float, float, float]:
-    """(wall s, child CPU s, report stage s) of one ``gearbench run`` in a fresh process."""
+COMMAND_REPEATS = 7
+COMMANDS: tuple[tuple[str, list[str], int], ...] = (
+    ("gearbench --help", ["--help"], 0),
+    ("gearbench --version", ["--version"], 0),
+    ("gearbench run --no-such-option (usage error)", ["run", "--no-such-option"], 2),
+)
+
+
+def _wall(argv: list[str], expect_rc: int) -> float:
+    """Wall seconds of one fresh process running ``argv`` (its exit code checked)."""
+    t0 = time.perf_counter()
+    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - t0
+    if proc.returncode != expect_rc:
+        raise SystemExit(
+            f"{' '.join(argv[2:])} exited {proc.returncode}, expected {expect_rc}: "
+            f"{proc.stderr.strip()[-300:]}"
+        )
+    return wall
+
+
+def command_start() -> bool:
+    """Issue 18: --help, --version and a usage error in <= 0.3 s (fresh processes, medians)."""
+    bare = [sys.executable, "-c", "pass"]
+    # interleaved: each round runs the bare interpreter and every command once
+    times: dict[str, list[float]] = {"bare": [], **{name: [] for name, _, _ in COMMANDS}}
+    for _ in range(COMMAND_REPEATS):
+        times["bare"].append(_wall(bare, 0))
+        for name, args, rc in COMMANDS:
+            times[name].append(_wall([*GEARBENCH, *args], rc))
+    base = statistics.median(times["bare"])
+    print(f"bare interpreter start (baseline, median of {COMMAND_REPEATS}): {base * 1e3:.0f} ms")
+    ok = True
+    for name, _, _ in COMMANDS:
+        t = statistics.median(times[name])
+        ok &= report(f"{name} (x{t / base:.1f} bare)", t, "s", "<= 0.3", t <= 0.3)
+    return ok
+
+
+def _run_once(out: Path, cache: Path) -> tuple[float, float, float, float]:
+    """(wall s, child CPU s, report stage s, all stages s) of one ``gearbench run`` in a fresh
+    process."""
     import json
 
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
@@ -67,7 +117,7 @@ def _run_once(out: Path, cache: Path) -> tuple[float, float, float]:
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     stages = json.loads(proc.stdout)["stages"]
     report_s = next(s["seconds"] for s in stages if s["stage"].startswith("report"))
-    return wall, cpu, report_s
+    return wall, cpu, report_s, sum(s["seconds"] for s in stages)
 
 
 def main(quick: bool) -> int:
@@ -76,23 +126,37 @@ def main(quick: bool) -> int:
         t = Path(tmp)
         cache = t / "numba-cache"
         cache.mkdir()
-        cold_wall, cold_cpu, _ = _run_once(t / "cold", cache)
+        cold_wall, cold_cpu, _, cold_stages = _run_once(t / "cold", cache)
         warm = [_run_once(t / f"warm{i}", cache) for i in range(repeats)]
-    warm_wall = statistics.median(w for w, _, _ in warm)
-    warm_cpu = statistics.median(c for _, c, _ in warm)
-    report_s = statistics.median(r for _, _, r in warm)
-    print(f"cold (empty numba cache): {cold_wall:.1f} s wall, {cold_cpu:.1f} s CPU")
+    warm_wall = statistics.median(w[0] for w in warm)
+    warm_cpu = statistics.median(w[1] for w in warm)
+    report_s = statistics.median(w[2] for w in warm)
+    warm_stages = statistics.median(w[3] for w in warm)
     print(
-        f"warm (median of {repeats}): {warm_wall:.1f} s wall, {warm_cpu:.1f} s CPU; "
-        f"cold/warm wall ratio {cold_wall / warm_wall:.2f}"
+        f"cold (empty numba cache): {cold_wall:.1f} s wall, {cold_cpu:.1f} s CPU, "
+        f"{cold_stages:.1f} s of stages"
+    )
+    print(
+        f"warm (median of {repeats}): {warm_wall:.1f} s wall, {warm_cpu:.1f} s CPU, "
+        f"{warm_stages:.1f} s of stages; cold/warm wall ratio {cold_wall / warm_wall:.2f}"
     )
     ok = report(
         "gearbench run, fresh clone (cold cache) wall", cold_wall, "s", "<= 60", cold_wall <= 60.0
     )
+    # issue 18: the first run's stages and the second run's wall (the warm run is the baseline)
+    ok &= report(
+        f"first run after install: stages (x{cold_stages / warm_stages:.1f} warm)",
+        cold_stages,
+        "s",
+        "<= 20",
+        cold_stages <= 20.0,
+    )
+    ok &= report("second run: wall (warm cache)", warm_wall, "s", "<= 8", warm_wall <= 8.0)
     # issue 16: the report stage (HTML with its two figures, JSON, Parquet) of the warm run
     ok &= report("report stage of the default run (warm)", report_s, "s", "<= 2", report_s <= 2.0)
     # the warm run is the baseline (what compilation costs on top); informative only
     print(f"{'gearbench run, warm cache wall (baseline)':<48s} {warm_wall:12.4g} s")
+    ok &= command_start()
     return 0 if ok else 1
 
 
