@@ -21,7 +21,7 @@ the other phases load both cores: this machine slows by ~1.4x under a minute of 
    batch's own hashing, run id and rows);
    and the targets themselves on *warm* clusters (a ``LocalCluster`` of 1 and one of 2 workers
    started once, warmed with a small batch, then ``analyze_batch`` over all ``N`` timed on each
-   in turn, six rounds, the order alternating (1, 2 | 2, 1 | ...), medians; the scaling is the
+   in turn, ten rounds, the order alternating (1, 2 | 2, 1 | ...), medians; the scaling is the
    median of each round's 2-worker rate over its 1-worker rate; CPU of every process by
    psutil): the per-worker
    throughput
@@ -68,7 +68,7 @@ T0_NS = 1_796_000_000 * 10**9  # 2026-11-30 00:53 UTC: fixed, so the cache is re
 TARGET_PER_WORKER = 8.0  # one-minute recordings per second per worker (issue 18)
 TARGET_SCALING = 1.7  # 2 workers over 1
 FLEET_N, FLEET_MIN = 10_000, 60.0  # 10,000 hour-long recordings
-WARM_ROUNDS = 6  # warm-cluster rounds, 1 and 2 workers taking turns; the targets use medians
+WARM_ROUNDS = 10  # warm-cluster rounds, 1 and 2 workers taking turns; the targets use medians
 REST_S = 30.0  # idle before the timed phases when the recordings were just generated
 
 

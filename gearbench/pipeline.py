@@ -466,6 +466,8 @@ def run_main_job(config: RunConfig | None = None, *, progress: Progress | None =
     stages = Stages(progress, total)
     # a fresh install: the contact kernels compile on the other core during the first stages
     warmup = start_contact_warmup(cfg.models)
+    if warmup.proc is not None and progress:
+        progress("first run after install: the contact model compiles on the other core meanwhile")
     try:
         return _run_main_job(cfg, out, rec_path, stages, warmup, progress)
     finally:

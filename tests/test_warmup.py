@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -72,10 +74,15 @@ def test_the_contact_stage_waits_for_the_warmup_and_the_run_closes_it(
         calls.append(name)
         return real_model(bench, name)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(warmup, "start_contact_warmup", lambda models: Fake())
+    child = subprocess.Popen([sys.executable, "-c", "pass"])  # stands for the compiling child
+    child.wait()
+    monkeypatch.setattr(warmup, "start_contact_warmup", lambda models: Fake(child))
     monkeypatch.setattr(pipeline, "_run_model", run_model)
     cfg = pipeline.RunConfig(
         duration_s=4.0, models=("contact",), out_dir=tmp_path, rerun=False, report=False
     )
-    pipeline.run_main_job(cfg)
+    said: list[str] = []
+    pipeline.run_main_job(cfg, progress=said.append)
     assert calls == ["wait", "contact", "close"]
+    # the progress says why the first run's contact stage may wait, before the first stage
+    assert "first run after install" in said[0] and said[1].startswith("[1/")
