@@ -7,8 +7,8 @@ machine, while the synthetic run and the analysis, which come first, keep one co
 process (``python -m gearbench.warmup``) that runs a 3 ms contact simulation of the same
 types, so numba compiles the kernels and writes them to its cache (``cache=True``); the
 contact stage waits for it (:meth:`KernelWarmup.wait`) and loads them from the cache.
-Measured, the default ``gearbench run`` with an empty cache: 26.6 s of stages, 14.8 s with
-the contact kernels compiled beside it (issue 18).
+Measured, the default ``gearbench run`` with an empty cache: 28.0 s of stages with the
+kernels compiled in the contact stage, 15.4-16.9 s with them compiled beside (issue 18).
 
 Nothing is started when the cache already holds the kernels for this source, when the
 contact model is not among the models, on a single core, or under ``GEARBENCH_WARMUP=0``.
