@@ -16,6 +16,7 @@ def test_a_cold_cache_starts_the_child_and_close_stops_it(
 ) -> None:
     monkeypatch.setattr(warmup, "contact_kernels_cached", lambda: False)
     monkeypatch.setattr(warmup.os, "cpu_count", lambda: 2)
+    monkeypatch.setenv("GEARBENCH_WARMUP", "1")  # whatever the caller's environment says
     w = warmup.start_contact_warmup(("lumped", "contact"))
     assert w.proc is not None and w.proc.poll() is None  # compiling, in its own process
     proc = w.proc
