@@ -18,6 +18,7 @@ from __future__ import annotations
 import sys
 import uuid
 from collections.abc import Sequence
+from contextlib import closing
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -454,7 +455,10 @@ def run_main_job(config: RunConfig | None = None, *, progress: Progress | None =
     -------
     JobResult
     """
+    from acquisition.recording import record
+    from acquisition.synthetic import SyntheticConfig, SyntheticNI9234
     from gearbench.warmup import start_contact_warmup
+    from models.geometry import OperatingPoint
 
     cfg = config or RunConfig()
     out = cfg.out_dir if cfg.out_dir is not None else Path("out") / cfg.run_id
@@ -465,67 +469,51 @@ def run_main_job(config: RunConfig | None = None, *, progress: Progress | None =
     total = 5 + int(cfg.report) + len(cfg.models) + int(cfg.calibrate) + int(cfg.rerun)
     stages = Stages(progress, total)
     # a fresh install: the contact kernels compile on the other core during the first stages
-    warmup = start_contact_warmup(cfg.models)
-    if warmup.proc is not None and progress:
-        progress("first run after install: the contact model compiles on the other core meanwhile")
-    try:
-        return _run_main_job(cfg, out, rec_path, stages, warmup, progress)
-    finally:
-        warmup.close()
-
-
-def _run_main_job(
-    cfg: RunConfig,
-    out: Path,
-    rec_path: Path,
-    stages: Stages,
-    warmup: KernelWarmup,
-    progress: Progress | None,
-) -> JobResult:
-    from acquisition.recording import record
-    from acquisition.synthetic import SyntheticConfig, SyntheticNI9234
-    from models.geometry import OperatingPoint
-
-    syn = SyntheticConfig(
-        duration_s=cfg.duration_s,
-        operating_point=OperatingPoint(cfg.speed_rpm, cfg.load_torque_nm),
-        fault=cfg.fault,
-        seed=cfg.seed,
-    )
-    if cfg.runup_start_rpm is not None:  # gearbench run --runup LO
-        syn = replace(syn, speed_profile="runup", runup_start_rpm=cfg.runup_start_rpm)
-    with stages.stage("synthetic bench run -> MCAP recording"):
-        if rec_path.exists():
-            rec_path.unlink()
-        source = SyntheticNI9234(syn)
-        # the id run prints is the id the recording, the report and a batch dataset carry
-        record(
-            source,
-            rec_path,
-            metadata=replace(source.metadata, run_id=cfg.run_id),
-            progress=bool(progress) and sys.stderr.isatty(),
+    with closing(start_contact_warmup(cfg.models)) as warmup:
+        if warmup.proc is not None and progress:
+            progress(
+                "first run after install: the contact model compiles on the other core meanwhile"
+            )
+        syn = SyntheticConfig(
+            duration_s=cfg.duration_s,
+            operating_point=OperatingPoint(cfg.speed_rpm, cfg.load_torque_nm),
+            fault=cfg.fault,
+            seed=cfg.seed,
         )
-    # the bench the run was generated on, without its fault: the fault is what is validated
-    bench = cfg.bench if cfg.bench is not None else replace(syn.bench_params, fault="healthy")
-    return _validate(
-        rec_path,
-        models=cfg.models,
-        tolerances=cfg.tolerances,
-        out_dir=out,
-        stages=stages,
-        calibrate=cfg.calibrate,
-        rerun=cfg.rerun,
-        title=cfg.run_id,
-        run_id=cfg.run_id,
-        report=cfg.report,
-        bench_params=bench,
-        bench_description="the synthetic run's bench, fault-free",
-        runup=cfg.runup_start_rpm is not None,
-        scored=cfg.scored_models,
-        condition=cfg.condition,
-        stiffness=cfg.stiffness,
-        warmup=warmup,
-    )
+        if cfg.runup_start_rpm is not None:  # gearbench run --runup LO
+            syn = replace(syn, speed_profile="runup", runup_start_rpm=cfg.runup_start_rpm)
+        with stages.stage("synthetic bench run -> MCAP recording"):
+            if rec_path.exists():
+                rec_path.unlink()
+            source = SyntheticNI9234(syn)
+            # the id run prints is the id the recording, the report and a batch dataset carry
+            record(
+                source,
+                rec_path,
+                metadata=replace(source.metadata, run_id=cfg.run_id),
+                progress=bool(progress) and sys.stderr.isatty(),
+            )
+        # the bench the run was generated on, without its fault: the fault is what is validated
+        bench = cfg.bench if cfg.bench is not None else replace(syn.bench_params, fault="healthy")
+        return _validate(
+            rec_path,
+            models=cfg.models,
+            tolerances=cfg.tolerances,
+            out_dir=out,
+            stages=stages,
+            calibrate=cfg.calibrate,
+            rerun=cfg.rerun,
+            title=cfg.run_id,
+            run_id=cfg.run_id,
+            report=cfg.report,
+            bench_params=bench,
+            bench_description="the synthetic run's bench, fault-free",
+            runup=cfg.runup_start_rpm is not None,
+            scored=cfg.scored_models,
+            condition=cfg.condition,
+            stiffness=cfg.stiffness,
+            warmup=warmup,
+        )
 
 
 def format_summary(result: JobResult) -> str:
